@@ -318,6 +318,75 @@ def rheometer(
 
 
 @app.command()
+def run(
+    case: Annotated[str, typer.Argument(help="Case file (TOML) or built-in case name.")],
+    out: Annotated[Path, typer.Option(help="Results folder.")] = Path("results/run"),
+    restart: Annotated[
+        bool, typer.Option("--restart", help="Continue from the newest checkpoint in OUT.")
+    ] = False,
+) -> None:
+    """3D mold filling: history.csv, summary.json, fields.pvd + VTU, plots, checkpoints."""
+    from smcsim.io.schema import CavityFlowCase
+    from smcsim.simulation.flow import FlowRunError, run_flow_case
+
+    try:
+        loaded = load_case(case)
+    except CaseError as error:
+        _fail(str(error))
+    if not isinstance(loaded, CavityFlowCase):
+        _fail(f"{case!r} is a {loaded.solver!r} case; smcsim run needs a flow case")
+    total = loaded.run.end_time
+    with Progress(
+        TextColumn(loaded.name), BarColumn(), TextColumn("t = {task.fields[time]:.3f} s"),
+        TextColumn("gap {task.fields[gap]:.3f} mm"), TextColumn("F {task.fields[force]:.1f} kN"),
+        TextColumn("fill {task.fields[fill]:.0%}"), TimeRemainingColumn(), console=console,
+        transient=True,
+    ) as progress:  # fmt: skip
+        task = progress.add_task(loaded.name, total=1.0, time=0.0, gap=0.0, force=0.0, fill=0.0)
+        final_gap = loaded.run.final_gap
+        last_update = [0.0]
+        first_gap: list[float] = []
+
+        def report(values: dict) -> None:
+            if not first_gap:
+                first_gap.append(values["gap"])
+            parts = []
+            if total is not None:
+                parts.append(values["time"] / total)
+            if final_gap is not None and first_gap[0] > final_gap:
+                parts.append((first_gap[0] - values["gap"]) / (first_gap[0] - final_gap))
+            now = perf_counter()
+            if now - last_update[0] > 0.1:
+                last_update[0] = now
+                progress.update(
+                    task, completed=max(parts or [0.0]), time=values["time"],
+                    gap=values["gap"] * 1e3, force=values["force"] * 1e-3, fill=values["fill"],
+                )  # fmt: skip
+
+        try:
+            result = run_flow_case(loaded, out, restart=restart, progress=report)
+        except (FlowRunError, FileNotFoundError, ValueError) as error:
+            progress.stop()
+            _fail(str(error))
+    summary = result.summary
+    table = Table(title=f"3D flow: {loaded.name}")
+    for column in ("steps", "max force (kN)", "switch (s)", "fill (s)", "final gap (mm)",
+                   "volume change", "wall (s)"):  # fmt: skip
+        table.add_column(column, justify="right")
+    table.add_row(
+        str(summary["steps"]),
+        f"{summary['max_force_N'] * 1e-3:.3f}",
+        "-" if summary["switch_time_s"] is None else f"{summary['switch_time_s']:.2f}",
+        "-" if summary["fill_time_s"] is None else f"{summary['fill_time_s']:.2f}",
+        f"{summary['final_gap_m'] * 1e3:.3f}",
+        f"{summary['smc_volume_change']:.1e}",
+        f"{summary['wall_time_s']:.1f}",
+    )
+    console.print(table)
+    console.print(f"results written to [bold]{out}[/] (open fields.pvd in ParaView)")
+
+
+@app.command()
 def cases() -> None:
     """List the built-in cases."""
     table = Table(title="built-in cases")

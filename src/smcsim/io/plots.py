@@ -157,3 +157,37 @@ def plot_rheometer_sweep(histories: Mapping[str, object], sensors, path: str | P
     axes[0].legend(fontsize="x-small")
     figure.tight_layout()
     return _save(figure, path)
+
+
+def plot_fill_top_view(
+    path: str | Path, origin, spacing, thickness: np.ndarray, *, title: str
+) -> Path:
+    """Top view of the SMC in the cavity: ``thickness`` (nx, ny) m of SMC per column (the
+    column's SMC volume over its footprint), in mm, on the grid's (x, y) extent."""
+    x0, y0 = origin[0], origin[1]
+    nx, ny = thickness.shape
+    extent = [x0 * 1e3, (x0 + nx * spacing[0]) * 1e3, y0 * 1e3, (y0 + ny * spacing[1]) * 1e3]
+    figure, axes = plt.subplots(figsize=(6.0, 4.2))
+    image = axes.imshow(
+        thickness.T * 1e3, origin="lower", extent=extent, cmap="viridis", aspect="equal",
+        vmin=0.0, interpolation="nearest",
+    )  # fmt: skip
+    figure.colorbar(image, ax=axes, label="SMC thickness (mm)")
+    axes.set(xlabel="x (mm)", ylabel="y (mm)", title=title)
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def plot_press_history(
+    path: str | Path, time: np.ndarray, gap: np.ndarray, force: np.ndarray, *, title: str
+) -> Path:
+    """Press force (kN) and gap (mm) over time (s) of a 3D run."""
+    figure, (top, bottom) = plt.subplots(2, 1, figsize=(6.0, 5.0), sharex=True)
+    top.plot(time, force * 1e-3, color="C3")
+    top.set(ylabel="force (kN)", title=title)
+    bottom.plot(time, gap * 1e3, color="C0")
+    bottom.set(xlabel="time (s)", ylabel="gap (mm)")
+    for axes in (top, bottom):
+        axes.grid(alpha=0.3)
+    figure.tight_layout()
+    return _save(figure, path)

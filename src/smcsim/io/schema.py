@@ -71,6 +71,7 @@ from smcsim.rheology.suspension import SUSPENSION_MODELS, eta2
 __all__ = [
     "BUILTIN_CASES",
     "CaseError",
+    "CavityFlowCase",
     "FibersConfig",
     "FlowConfig",
     "OrientationCase",
@@ -348,7 +349,122 @@ class RheometerCase(_Frozen):
         return self
 
 
-_SOLVERS: dict[str, type[_Frozen]] = {"orientation": OrientationCase, "rheometer": RheometerCase}
+# --------------------------------------------------------------------------------------
+# The 3D creeping flow in a mold cavity (solver = "flow")
+
+
+class _MoldBase(_Frozen):
+    temperature: PositiveFloat = 418.15
+
+
+class FlatMoldConfig(_MoldBase):
+    """Flat plates: ``flat_channel`` (open at x = length) or ``flat_box`` (closed);
+    ``length`` x ``width`` in m, ``gap`` the initial gap in m; mold ``temperature`` K."""
+
+    kind: Literal["flat_channel", "flat_box"] = "flat_box"
+    length: PositiveFloat = 0.1
+    width: PositiveFloat = 0.1
+    gap: PositiveFloat = 0.005
+
+
+class RibConfig(_Frozen):
+    """A rib groove in the lower mold (see :class:`smcsim.geometry.Rib`)."""
+
+    position: float
+    direction: Literal["x", "y"] = "y"
+    width: PositiveFloat
+    height: PositiveFloat
+    draft_deg: Annotated[float, Field(ge=0.0, lt=45.0)] = 0.0
+
+
+class RibbedPlateConfig(_MoldBase):
+    """A plate of ``thickness`` (m, the final gap) with rib grooves; ``resolution`` of the
+    height-field raster in m."""
+
+    kind: Literal["ribbed_plate"] = "ribbed_plate"
+    length: PositiveFloat = 0.1
+    width: PositiveFloat = 0.1
+    thickness: PositiveFloat = 0.003
+    ribs: list[RibConfig] = Field(default_factory=list)
+    resolution: PositiveFloat = 0.0005
+
+
+class DomeConfig(_MoldBase):
+    """The double curved dome (thesis 8.1): footprint, wall thickness, height in m."""
+
+    kind: Literal["dome"] = "dome"
+    length: PositiveFloat = 0.120
+    width: PositiveFloat = 0.094
+    thickness: PositiveFloat = 0.002
+    height: PositiveFloat = 0.020
+    resolution: PositiveFloat = 0.001
+
+
+MoldShape = Annotated[FlatMoldConfig | RibbedPlateConfig | DomeConfig, Field(discriminator="kind")]
+
+
+class StackConfig(_Frozen):
+    """A rectangular stack: lower corner ``origin`` and ``size`` in m, ``temperature`` K."""
+
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    size: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.05, 0.05, 0.005)
+    temperature: PositiveFloat = 298.15
+
+
+class GridConfig(_Frozen):
+    """Cartesian grid spacing (dx, dy, dz) in m (rounded down to fit the mold)."""
+
+    spacing: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (2.5e-3, 2.5e-3, 0.5e-3)
+
+
+class CavityRunConfig(_Frozen):
+    """End of the run (``end_time`` s and/or ``final_gap`` m), output interval s,
+    checkpoint interval in steps, front step fraction, linear solver tolerance."""
+
+    end_time: PositiveFloat | None = None
+    final_gap: PositiveFloat | None = None
+    output_interval: PositiveFloat = 0.1
+    checkpoint_interval: Annotated[int, Field(ge=1)] = 50
+    front_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.25
+    max_step: PositiveFloat = 0.1
+    rtol: Annotated[float, Field(gt=0.0, lt=1e-2)] = 1.0e-8
+    max_steps: Annotated[int, Field(ge=1)] = 100_000
+
+
+SideFriction = Annotated[HydrodynamicFriction | FreeSlip | NoSlip, Field(discriminator="model")]
+
+
+class CavityFlowCase(_Frozen):
+    """A 3D creeping-flow case (``solver = "flow"``): mold, stacks, material, friction on
+    the mold faces and the side walls, press, grid, run and sensors ((x, y) in m)."""
+
+    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")] = "flow"
+    solver: Literal["flow"] = "flow"
+    mold: MoldShape = Field(default_factory=FlatMoldConfig)
+    charge: list[StackConfig] = Field(default_factory=lambda: [StackConfig()], min_length=1)
+    material: MaterialConfig = Field(default_factory=MaterialConfig)
+    friction: FrictionConfig = Field(default_factory=FreeSlip)
+    side_friction: SideFriction = Field(default_factory=FreeSlip)
+    press: PressConfig = Field(default_factory=PressConfig)
+    grid: GridConfig = Field(default_factory=GridConfig)
+    run: CavityRunConfig = Field(default_factory=CavityRunConfig)
+    sensors: list[tuple[float, float]] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> CavityFlowCase:
+        if self.run.end_time is None and self.run.final_gap is None:
+            raise ValueError("run: give end_time or final_gap (or both)")
+        if isinstance(self.friction, NoSlip):
+            raise ValueError("friction: no_slip on the mold faces stops the flow; use "
+                             "hydrodynamic with a large coefficient")  # fmt: skip
+        return self
+
+
+_SOLVERS: dict[str, type[_Frozen]] = {
+    "orientation": OrientationCase,
+    "rheometer": RheometerCase,
+    "flow": CavityFlowCase,
+}
 
 
 def _allowed_keys(model: type[BaseModel], location: tuple[Any, ...]) -> list[str] | None:
@@ -379,7 +495,9 @@ def _format_errors(error: ValidationError, model: type[BaseModel], source: str) 
     return "\n".join(lines)
 
 
-def parse_case(data: dict[str, Any], *, source: str = "<dict>") -> OrientationCase | RheometerCase:
+def parse_case(
+    data: dict[str, Any], *, source: str = "<dict>"
+) -> OrientationCase | RheometerCase | CavityFlowCase:
     """Validate a case dictionary (as read from TOML) into its frozen model."""
     solver = data.get("solver", "orientation")
     if solver not in _SOLVERS:

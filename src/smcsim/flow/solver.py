@@ -1,0 +1,421 @@
+"""One step of the 3D creeping flow in a closing mold: layout, momentum solve, fill update.
+
+The SMC volume is stored per grid cell (``smc_volume``, m^3). Each step
+
+1. builds the :class:`~smcsim.flow.layout.Layout` of the cavity at the current stroke
+   (partial cells merged) with the fluid cells (full of SMC; the others hold air and
+   perhaps some SMC at the flow front, and carry zero pressure);
+2. solves the quasi-static momentum balance (Picard iterations on the shear-rate
+   dependent viscosity and on the secant slip coefficient ``tau(|v_s|) / |v_s|`` of a
+   nonlinear friction law, both lagged within a step);
+3. moves SMC volume through the faces, donor-cell upwind (a fluid donor gives SMC only,
+   an air donor its fill fraction), which conserves the SMC volume exactly whatever the
+   solver tolerance, then moves the upper mold and hands the volume of cells the mold
+   has closed (or merged) to the open cell of the column that now contains them.
+
+A front cell becomes fluid once it is full (to :data:`FILL_TOLERANCE`). SMC above a
+cell's volume is passed on to the next front cells or, where there is none, demanded as
+extra outflow in the next solve (as is a deficit, as inflow), so fluid cells stay full.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from smcsim.flow.layout import Layout, column_cells, owner_cells
+from smcsim.flow.linear import Preconditioner, SolveReport, solve
+from smcsim.flow.stokes import StokesSystem, assemble
+from smcsim.rheology.friction import (
+    FreeSlip,
+    FrictionLaw,
+    HydrodynamicFriction,
+    NoSlip,
+)
+
+__all__ = ["FILL_TOLERANCE", "FlowSolution", "FlowSolver", "FlowState"]
+
+FILL_TOLERANCE = 1e-6
+"""A cell whose SMC volume reaches (1 - FILL_TOLERANCE) of its open volume is fluid. (A
+lower threshold, with partly filled cells in the solve, smears the front: the fluid
+region then runs ahead of the SMC; waiting for full cells costs an O(dx / X) force
+error instead, which falls with the grid.)"""
+SLIP_REGULARISATION = 1e-4
+"""Slip speed in m/s below which a nonlinear friction law's secant coefficient is capped
+(``tau(|v_s|) / max(|v_s|, v_reg)``), as in the 1D model."""
+
+
+@dataclass(frozen=True)
+class FlowState:
+    """State between steps: ``time`` s, ``stroke`` m (upper mold travel), ``smc_volume``
+    (nx, ny, nz) m^3 per cell, ``fluid`` (nx, ny, nz) bool, ``last_step`` the previous
+    step in s (sets the rate at which an overfilled cell is emptied), ``outflow_volume``
+    m^3 that left through open sides."""
+
+    time: float
+    stroke: float
+    smc_volume: np.ndarray
+    fluid: np.ndarray
+    last_step: float
+    outflow_volume: float = 0.0
+
+
+@dataclass
+class FlowSolution:
+    """Result of one momentum solve: face velocities ``u`` (m/s), pressures ``p`` (Pa),
+    ``force`` on the upper mold (N), the system, the solver ``reports`` of all Picard
+    iterations and the viscosity (nx, ny, nz) Pa s used."""
+
+    layout: Layout
+    system: StokesSystem
+    u: np.ndarray
+    p: np.ndarray
+    force: float
+    reports: list[SolveReport]
+    viscosity: np.ndarray
+    picard_iterations: int
+
+    @property
+    def krylov_iterations(self) -> int:
+        return sum(report.iterations for report in self.reports)
+
+    def cell_fields(self) -> dict[str, np.ndarray]:
+        """Cell-centred fields (nx, ny, nz): pressure Pa, velocity (..., 3) m/s, shear rate
+        1/s, viscosity Pa s (0 outside the fluid)."""
+        layout = self.layout
+        nx, ny, nz = layout.shape
+        pressure = np.zeros((nx, ny, nz))
+        pressure[layout.fluid] = self.p
+        velocity = np.zeros((nx, ny, nz, 3))
+        for component, index in enumerate((layout.u_index, layout.v_index, layout.w_index)):
+            face = np.zeros(index.shape)
+            on = index >= 0
+            face[on] = self.u[index[on]]
+            lo = [slice(None)] * 3
+            hi = [slice(None)] * 3
+            lo[component] = slice(None, -1)
+            hi[component] = slice(1, None)
+            velocity[..., component] = 0.5 * (face[tuple(lo)] + face[tuple(hi)])
+        top = np.zeros((nx, ny, nz), dtype=bool)
+        ii, jj = np.nonzero(layout.last >= 0)
+        top[ii, jj, layout.last[ii, jj]] = True
+        wall = -self.system.wall_speed
+        velocity[..., 2] += np.where(top & layout.fluid, 0.5 * wall, 0.0)
+        velocity[~layout.fluid] = 0.0
+        rate = np.zeros((nx, ny, nz))
+        rate[layout.fluid] = self.system.shear_rate(self.u)
+        return {
+            "pressure": pressure,
+            "velocity": velocity,
+            "shear_rate": rate,
+            "viscosity": np.where(layout.fluid, self.viscosity, 0.0),
+        }
+
+
+class FlowSolver:
+    """Creeping flow of an isotropic paste in a mold (see the module docstring).
+
+    ``spacing`` (dx, dy, dz) m and ``z_edges`` (nz + 1,) m of the grid; ``bounds(stroke)``
+    returns the cavity bounds ``(z_lower, z_upper)`` (nx, ny) m at the column centres;
+    ``viscosity(temperature, shear_rate)`` Pa s (a :mod:`smcsim.rheology.paste` model);
+    ``temperature`` K, a scalar or (nx, ny, nz); ``friction`` the law on the mold
+    surfaces, ``side_friction`` on the side walls; ``open_sides`` outlet sides of the
+    grid; ``rtol``/``method`` of the linear solve; the Picard iterations (at most
+    ``picard_iterations``) end once the viscosity at the new shear rates is within
+    ``10 picard_tolerance`` of the one used and, for a nonlinear friction law, the
+    velocities changed by less than ``picard_tolerance`` (relative to their maximum).
+    """
+
+    def __init__(
+        self,
+        *,
+        spacing: tuple[float, float, float],
+        z_edges: np.ndarray,
+        bounds: Callable[[float], tuple[np.ndarray, np.ndarray]],
+        viscosity: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        temperature: float | np.ndarray,
+        friction: FrictionLaw,
+        side_friction: FrictionLaw | None = None,
+        open_sides: frozenset[str] = frozenset(),
+        rtol: float = 1e-9,
+        method: str = "krylov",
+        picard_tolerance: float = 1e-4,
+        picard_iterations: int = 40,
+        body_force: np.ndarray | None = None,
+    ) -> None:
+        self.spacing = tuple(float(s) for s in spacing)
+        self.z_edges = np.asarray(z_edges, dtype=float)
+        self.bounds = bounds
+        self.viscosity = viscosity
+        self.temperature = temperature
+        self.friction = friction
+        self.side_friction = FreeSlip() if side_friction is None else side_friction
+        if not _is_linear(self.side_friction):
+            raise ValueError(
+                "side_friction must be hydrodynamic, free_slip or no_slip (a linear law), "
+                f"got {self.side_friction.model!r}"
+            )
+        self.open_sides = frozenset(open_sides)
+        self.rtol = rtol
+        self.method = method
+        self.picard_tolerance = picard_tolerance
+        self.picard_iterations = picard_iterations
+        self.body_force = body_force
+        self._preconditioner: Preconditioner | None = None
+        self._guess: tuple[tuple, np.ndarray] | None = None
+
+    @property
+    def cell_area(self) -> float:
+        return self.spacing[0] * self.spacing[1]
+
+    def layout(self, state: FlowState) -> Layout:
+        z_lower, z_upper = self.bounds(state.stroke)
+        return Layout.build(
+            self.spacing, self.z_edges, z_lower, z_upper, state.fluid, self.open_sides
+        )
+
+    def solve(self, state: FlowState, speed: float) -> FlowSolution:
+        """Momentum solve at ``state`` with the upper mold closing at ``speed`` m/s."""
+        layout = self.layout(state)
+        nx, ny, _ = layout.shape
+        excess = np.where(layout.fluid, state.smc_volume - layout.volume, 0.0)
+        outflow = excess / state.last_step
+        shear_rate = np.zeros(layout.shape)
+        slip = np.zeros((nx, ny))
+        linear_friction = isinstance(self.friction, (HydrodynamicFriction, FreeSlip, NoSlip))
+        if linear_friction:
+            slip = np.full((nx, ny), _linear_slip(self.friction))
+        side = _linear_slip(self.side_friction)
+        temperature = np.broadcast_to(self.temperature, layout.shape)
+        reports: list[SolveReport] = []
+        u = None
+        guess = None
+        signature = (layout.u_index.tobytes(), layout.v_index.tobytes(), layout.w_index.tobytes())
+        if self._guess is not None and self._guess[0] == signature:
+            guess = self._guess[1]
+        iterations = 0
+        for iterations in range(1, self.picard_iterations + 1):  # noqa: B007
+            eta = np.asarray(self.viscosity(temperature, shear_rate), dtype=float)
+            eta = np.broadcast_to(eta, layout.shape)
+            system = assemble(
+                layout, eta, wall_speed=speed, slip_top=slip, slip_bottom=slip,
+                slip_side=side, body_force=self.body_force, outflow=outflow,
+            )  # fmt: skip
+            u_new, p, report, self._preconditioner = solve(
+                system, method=self.method, rtol=self.rtol, initial=guess,
+                preconditioner=self._preconditioner,
+            )  # fmt: skip
+            reports.append(report)
+            guess = np.concatenate([u_new, p])
+            change = np.inf if u is None else _relative_change(u_new, u)
+            u = u_new
+            shear_rate = np.zeros(layout.shape)
+            shear_rate[layout.fluid] = system.shear_rate(u)
+            settled = not self._shear_thinning(temperature, shear_rate, eta)
+            if settled and (linear_friction or change <= self.picard_tolerance):
+                break
+            if not linear_friction:
+                slip = self._secant_slip(system, u)
+        self._guess = (signature, guess)
+        force = system.upper_mold_force(u, p)
+        return FlowSolution(layout, system, u, p, force, reports, np.array(eta), iterations)
+
+    def _shear_thinning(self, temperature, shear_rate, eta) -> bool:
+        """Whether the viscosity at the new shear rates differs from the one just used by
+        more than ``10 picard_tolerance`` (relative): the Picard iterations must go on."""
+        updated = np.asarray(self.viscosity(temperature, shear_rate), dtype=float)
+        return not np.allclose(updated, eta, rtol=10 * self.picard_tolerance, atol=0.0)
+
+    def _secant_slip(self, system: StokesSystem, u: np.ndarray) -> np.ndarray:
+        """Secant slip coefficient ``tau(|v_s|) / max(|v_s|, v_reg)`` (nx, ny) N s/m^3 from
+        the wall-level face velocities around each column (mean of the two faces)."""
+        layout = system.layout
+        nx, ny, _ = layout.shape
+        speeds = np.zeros((nx, ny))
+        for component, index in enumerate((layout.u_index, layout.v_index)):
+            face = np.zeros(index.shape)
+            on = index >= 0
+            face[on] = u[index[on]]
+            level = np.clip(layout.last, 0, None)
+            ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+            if component == 0:
+                value = 0.5 * (face[ii, jj, level] + face[ii + 1, jj, level])
+            else:
+                value = 0.5 * (face[ii, jj, level] + face[ii, jj + 1, level])
+            speeds += value**2
+        speed = np.sqrt(speeds)
+        return self.friction.magnitude(speed) / np.maximum(speed, SLIP_REGULARISATION)
+
+    def stable_step(self, solution: FlowSolution, speed: float, fraction: float) -> float:
+        """Largest step in s for which no face velocity carries SMC further than
+        ``fraction`` of a cell and the upper mold moves at most ``fraction`` dz."""
+        layout = solution.layout
+        limits = [np.inf]
+        for index, length in zip(
+            (layout.u_index, layout.v_index, layout.w_index), self.spacing, strict=True
+        ):
+            on = index >= 0
+            if np.any(on):
+                fastest = float(np.max(np.abs(solution.u[index[on]])))
+                if fastest > 0:
+                    limits.append(fraction * length / fastest)
+        if speed > 0:
+            limits.append(fraction * self.spacing[2] / speed)
+        return min(limits)
+
+    def advance(
+        self, state: FlowState, solution: FlowSolution, dt: float, speed: float
+    ) -> FlowState:
+        """Move SMC with the solved velocities for ``dt`` s, then the mold by ``speed dt``."""
+        layout = solution.layout
+        volume = state.smc_volume.copy()
+        fill = np.divide(
+            state.smc_volume, layout.volume, out=np.zeros(layout.shape), where=layout.volume > 0
+        )
+        fill = np.where(layout.fluid, 1.0, np.clip(fill, 0.0, 1.0))
+        lost = 0.0
+        inflows = []
+        for axis, (index, area) in enumerate(
+            (
+                (layout.u_index, layout.u_area),
+                (layout.v_index, layout.v_area),
+                (layout.w_index, np.full(layout.w_index.shape, self.cell_area)),
+            )
+        ):
+            gone, low, high = _transport(volume, fill, index, area, solution.u, dt, axis)
+            lost += gone
+            inflows.append((low, high))
+        stroke = state.stroke + speed * dt
+        volume, fluid = self._settled(volume, state.fluid, stroke, inflows)
+        return replace(
+            state,
+            time=state.time + dt,
+            stroke=stroke,
+            smc_volume=volume,
+            fluid=fluid,
+            last_step=dt,
+            outflow_volume=state.outflow_volume + lost,
+        )
+
+    def settle(self, state: FlowState) -> FlowState:
+        """``state`` with its SMC volume moved into the open cells of the cavity at its
+        stroke and every full cell marked fluid (for an initial state from stacks)."""
+        volume, fluid = self._settled(state.smc_volume, state.fluid, state.stroke, None)
+        return replace(state, smc_volume=volume, fluid=fluid)
+
+    def _settled(self, volume, fluid, stroke, inflows):
+        """Hand the SMC volume of cells the mold has closed or merged to the open cell of
+        their column, pass overflows on, and mark full cells fluid (fluid stays fluid)."""
+        z_lower, z_upper = self.bounds(stroke)
+        is_open, _, _, first, last = column_cells(
+            self.z_edges, z_lower, z_upper, 1e-3 * self.spacing[2]
+        )
+        owner = owner_cells(first, last, volume.shape[2])
+        held = volume.sum(axis=2) > 0
+        if np.any(held & (first < 0)):
+            raise ValueError("the mold closed a column that still holds SMC")
+        ii, jj, kk = np.nonzero(owner >= 0)
+        moved = np.zeros_like(volume)
+        np.add.at(moved, (ii, jj, owner[ii, jj, kk]), volume[ii, jj, kk])
+        owned = np.zeros(volume.shape, dtype=bool)
+        np.logical_or.at(owned, (ii, jj, owner[ii, jj, kk]), fluid[ii, jj, kk])
+        layout = Layout.build(self.spacing, self.z_edges, z_lower, z_upper, owned)
+        if inflows is not None:
+            moved = _pass_on_overflow(moved, layout, inflows)
+        full = moved >= (1.0 - FILL_TOLERANCE) * layout.volume
+        return moved, (owned | (full & (moved > 0))) & is_open
+
+
+def _transport(volume, fill, index, area, u, dt, axis):
+    """Donor-cell SMC transport through the faces of one axis (in place); returns the
+    volume that left the grid through open sides (m^3) and the SMC volumes that entered
+    each cell through its low and its high face (nx, ny, nz) m^3."""
+    on = index >= 0
+    flux = np.zeros(index.shape)
+    flux[on] = u[index[on]] * area[on] * dt
+    n = volume.shape[axis]
+    padded = np.pad(fill, [(1, 1) if a == axis else (0, 0) for a in range(3)])
+    lo = [slice(None)] * 3
+    hi = [slice(None)] * 3
+    lo[axis] = slice(None, -1)
+    hi[axis] = slice(1, None)
+    donor = np.where(flux > 0, padded[tuple(lo)], padded[tuple(hi)])
+    smc = flux * donor
+    out_low = [slice(None)] * 3
+    out_high = [slice(None)] * 3
+    out_low[axis] = slice(1, None)  # face i+1 is the high face of cell i
+    out_high[axis] = slice(None, -1)
+    volume -= smc[tuple(out_low)]
+    volume += smc[tuple(out_high)]
+    first = [slice(None)] * 3
+    last = [slice(None)] * 3
+    first[axis] = 0
+    last[axis] = n
+    lost = float(np.sum(smc[tuple(last)]) - np.sum(smc[tuple(first)]))
+    inflow_low = np.clip(smc[tuple(out_high)], 0.0, None)  # entering cell i through face i
+    inflow_high = np.clip(-smc[tuple(out_low)], 0.0, None)  # entering through face i + 1
+    return lost, inflow_low, inflow_high
+
+
+OVERFLOW_PASSES = 8
+"""Passes of :func:`_pass_on_overflow` (an overflow moves at most this many cells)."""
+
+
+def _pass_on_overflow(volume: np.ndarray, layout: Layout, inflows) -> np.ndarray:
+    """Move the SMC above the open volume of front cells (not fluid) on to their open,
+    non-fluid neighbours, in the directions the SMC came in (weights: the inflow through
+    each face, continued through the opposite face); later passes continue in the
+    direction of the previous transfer. What finds no such neighbour stays (the next
+    solve demands it as extra outflow). Conservative: returns a new array (nx, ny, nz)."""
+    volume = volume.copy()
+    receiver = layout.is_open & ~layout.fluid
+    weights = list(inflows)
+    for _ in range(OVERFLOW_PASSES):
+        excess = np.where(receiver, np.clip(volume - layout.volume, 0.0, None), 0.0)
+        if not np.any(excess > 0):
+            break
+        total = sum(low + high for low, high in weights)
+        share = np.divide(excess, total, out=np.zeros_like(excess), where=total > 0)
+        next_weights = []
+        for axis, (low, high) in enumerate(weights):
+            forward = _shifted(share * low, axis, 1)  # continues through the high face
+            backward = _shifted(share * high, axis, -1)
+            forward = np.where(receiver, forward, 0.0)
+            backward = np.where(receiver, backward, 0.0)
+            given = _shifted(forward, axis, -1) + _shifted(backward, axis, 1)
+            volume += forward + backward - given
+            next_weights.append((forward, backward))
+        weights = next_weights
+    return volume
+
+
+def _shifted(array: np.ndarray, axis: int, step: int) -> np.ndarray:
+    """``array`` moved by ``step`` cells along ``axis``, zero-filled (no wrap-around)."""
+    out = np.zeros_like(array)
+    source = [slice(None)] * 3
+    target = [slice(None)] * 3
+    if step > 0:
+        source[axis], target[axis] = slice(None, -step), slice(step, None)
+    else:
+        source[axis], target[axis] = slice(-step, None), slice(None, step)
+    out[tuple(target)] = array[tuple(source)]
+    return out
+
+
+def _is_linear(law: FrictionLaw) -> bool:
+    return isinstance(law, (HydrodynamicFriction, FreeSlip, NoSlip))
+
+
+def _linear_slip(law: FrictionLaw) -> float:
+    if isinstance(law, NoSlip):
+        return np.inf
+    if isinstance(law, FreeSlip):
+        return 0.0
+    return float(law.coefficient)
+
+
+def _relative_change(new: np.ndarray, old: np.ndarray) -> float:
+    scale = np.max(np.abs(new))
+    return float(np.max(np.abs(new - old)) / scale) if scale > 0 else 0.0

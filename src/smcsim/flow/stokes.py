@@ -1,0 +1,470 @@
+"""Quasi-static momentum balance of the SMC in the cavity on the MAC grid.
+
+Creeping flow (thesis 4.1 - 4.9 without inertia, isotropic paste viscosity for now):
+
+    div sigma + f = 0,   sigma = -p I + 2 eta D,   div u = g   (g: prescribed expansion)
+
+in the fluid cells, zero traction on the free surface (fluid / air), the moving upper
+mold (``w = -hdot``) and the lower mold (``w = 0``) as kinematic walls with a Navier
+friction traction ``tau = lambda u_slip`` on every mold surface, and zero normal velocity
+on the side walls. The discretisation is variational: the dissipation rate is the sum
+
+    Phi(u) = sum_cells 2 eta V (D_xx^2 + D_yy^2 + D_zz^2) + sum_edges eta V_e gamma_e^2
+
+over the normal strain rates of the fluid cells and the engineering shear rates
+``gamma`` of the grid edges whose four cells are fluid (so a free surface or a free-slip
+wall carries no shear traction), plus one *wall edge* per wall face with
+``gamma = -u / (d + eta / lambda)`` and weight ``eta A (d + eta / lambda)``: this is exactly
+the half-cell Robin term ``beta u^2 A``, ``beta = 1 / (1 / lambda + d / eta)``, of a wall at
+distance ``d`` with slip coefficient ``lambda`` (no-slip: ``lambda = inf``; free slip:
+``lambda = 0``), and ``gamma`` is then the wall shear rate ``tau / eta``. With
+``E`` the strain-rate operator (rows: strain rates, columns: face velocities) and ``W`` the
+weights, the velocity block is ``A = E^T W E`` (symmetric positive definite), the
+constraint block ``B`` holds the face areas (``B u`` = outflow of each fluid cell in
+m^3/s) and the saddle-point system is
+
+    [A  B^T] [u]   [f]
+    [B   0 ] [q] = [g],     p = -q.
+
+Normal strain rates use the same face areas as ``B`` (``D_xx + D_yy + D_zz = B u / V``),
+so plug flow between free-slip plates is reproduced exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from smcsim.flow.layout import Layout
+
+__all__ = ["StokesSystem", "assemble"]
+
+
+@dataclass
+class StokesSystem:
+    """Assembled operators of one momentum solve (SI units).
+
+    ``A`` (n_u, n_u) N s/m velocity block, ``B`` (n_p, n_u) m^2 constraint block, ``f``
+    (n_u,) N forces, ``g`` (n_p,) m^3/s prescribed outflows, ``E`` (n_rows, n_u) strain
+    operator (1/s per m/s) with ``lift`` (n_rows,) 1/s the strain rates of the prescribed
+    wall velocities and ``weights`` (n_rows,) the dissipation weights in Pa s m^3,
+    ``kind`` (n_rows,) -1 normal strain rate, else the shear component of the row
+    (0 xy, 1 xz, 2 yz; wall rows included); ``cells`` the sparse incidence
+    (n_p, n_rows) of the rows of each fluid cell; ``vertical`` (n_u, n_u) the
+    through-thickness (and wall) part of ``A`` and ``in_plane_diagonal`` (n_u,) the rest
+    of its diagonal (for the thin-gap preconditioner); ``columns`` (n_u,) the id of each
+    unknown's vertical column of faces (for the column-block preconditioner).
+    """
+
+    layout: Layout
+    A: sp.csr_matrix
+    B: sp.csr_matrix
+    f: np.ndarray
+    g: np.ndarray
+    E: sp.csr_matrix
+    lift: np.ndarray
+    weights: np.ndarray
+    kind: np.ndarray
+    cells: sp.csr_matrix
+    vertical: sp.csr_matrix
+    in_plane_diagonal: np.ndarray
+    columns: np.ndarray
+    viscosity: np.ndarray
+    wall_speed: float
+
+    def strain_rates(self, u: np.ndarray) -> np.ndarray:
+        """Rows of ``E u + lift``: strain rates (normal) and engineering shear rates, 1/s."""
+        return self.E @ u + self.lift
+
+    def shear_rate(self, u: np.ndarray) -> np.ndarray:
+        """Equivalent shear rate ``sqrt(2 D:D)`` per fluid cell (n_p,) in 1/s.
+
+        Normal parts from the cell, each shear component as the mean square over the
+        cell's edges (wall edges give the wall shear rate)."""
+        rates = self.strain_rates(u) ** 2
+        total = self.cells @ np.where(self.kind < 0, 2.0 * rates, 0.0)
+        for component in range(3):
+            mine = self.kind == component
+            count = self.cells @ mine.astype(float)
+            total += np.divide(self.cells @ np.where(mine, rates, 0.0), np.maximum(count, 1.0))
+        return np.sqrt(total)
+
+    def dissipation(self, u: np.ndarray) -> float:
+        """Dissipation rate ``Phi`` in W (viscous plus wall friction)."""
+        return float(np.sum(self.weights * self.strain_rates(u) ** 2))
+
+    def upper_mold_force(self, u: np.ndarray, p: np.ndarray) -> float:
+        """Force of the SMC on the upper mold in N (positive: pushing it open),
+        ``sum (p - 2 eta D_zz) dx dy`` over the fluid cells under the upper mold."""
+        layout = self.layout
+        dx, dy, _ = layout.spacing
+        _nx, _ny, _ = layout.shape
+        ii, jj = np.nonzero(layout.last >= 0)
+        kk = layout.last[ii, jj]
+        top_fluid = layout.fluid[ii, jj, kk]
+        ii, jj, kk = ii[top_fluid], jj[top_fluid], kk[top_fluid]
+        cell = layout.pressure_index[ii, jj, kk]
+        rates = self.strain_rates(u)
+        dzz = rates[self._zz_rows][cell]
+        eta = self.viscosity[ii, jj, kk]
+        return float(np.sum((p[cell] - 2.0 * eta * dzz) * dx * dy))
+
+    @property
+    def _zz_rows(self) -> np.ndarray:
+        n_p = self.layout.pressure_size
+        return np.arange(2 * n_p, 3 * n_p)
+
+
+class _Rows:
+    """Accumulates strain-rate rows in COO form with their weights, kinds and cells."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.entries: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.weights: list[np.ndarray] = []
+        self.kinds: list[np.ndarray] = []
+        self.lifts: list[np.ndarray] = []
+        self.cells: list[tuple[np.ndarray, np.ndarray]] = []
+        self.vertical: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+
+    def add(self, terms, weight, kind, cells, lift=None, vertical_terms=()):
+        """Add ``len(weight)`` rows; ``terms`` is a list of (unknown index, coefficient)
+        pairs of arrays (index -1: no unknown), ``cells`` a list of pressure-index arrays
+        (-1: none); ``vertical_terms`` the subset of ``terms`` that are through-thickness
+        derivatives (or wall terms)."""
+        n = len(weight)
+        if n == 0:
+            return
+        rows = self.count + np.arange(n)
+        for index, coefficient in terms:
+            keep = index >= 0
+            self.entries.append((rows[keep], index[keep], np.broadcast_to(coefficient, n)[keep]))
+        for index, coefficient in vertical_terms:
+            keep = index >= 0
+            self.vertical.append((rows[keep], index[keep], np.broadcast_to(coefficient, n)[keep]))
+        self.weights.append(np.asarray(weight, dtype=float))
+        self.kinds.append(np.full(n, kind, dtype=np.int8))
+        self.lifts.append(np.zeros(n) if lift is None else np.asarray(lift, dtype=float))
+        for cell in cells:
+            keep = cell >= 0
+            self.cells.append((rows[keep], cell[keep]))
+        self.count += n
+
+    def matrix(self, parts, n_unknowns):
+        if not parts:
+            return sp.csr_matrix((self.count, n_unknowns))
+        rows = np.concatenate([p[0] for p in parts])
+        cols = np.concatenate([p[1] for p in parts])
+        vals = np.concatenate([p[2] for p in parts])
+        return sp.csr_matrix((vals, (rows, cols)), shape=(self.count, n_unknowns))
+
+
+def _swap(array: np.ndarray, transpose: bool) -> np.ndarray:
+    return array.transpose(1, 0, 2) if transpose else array
+
+
+def _pad(array: np.ndarray, axis: int, value) -> np.ndarray:
+    width = [(0, 0)] * array.ndim
+    width[axis] = (1, 1)
+    return np.pad(array, width, constant_values=value)
+
+
+def assemble(
+    layout: Layout,
+    viscosity: np.ndarray,
+    *,
+    wall_speed: float,
+    slip_top: np.ndarray | float = 0.0,
+    slip_bottom: np.ndarray | float = 0.0,
+    slip_side: float = 0.0,
+    body_force: np.ndarray | None = None,
+    outflow: np.ndarray | None = None,
+) -> StokesSystem:
+    """Assemble the creeping-flow system for one stroke.
+
+    ``viscosity`` (nx, ny, nz) Pa s (read in fluid cells); ``wall_speed`` closing speed
+    ``hdot`` >= 0 of the upper mold in m/s; ``slip_top``/``slip_bottom`` Navier slip
+    coefficients ``lambda`` in N s/m^3 of the upper/lower mold per column, (nx, ny) or a
+    scalar (0: free slip, ``inf``: no slip); ``slip_side`` the same for the side walls;
+    ``body_force`` (nx, ny, nz, 3) N/m^3 (bundle forces later); ``outflow`` (nx, ny, nz)
+    m^3/s extra outflow demanded of each fluid cell (compaction, overfilled cells).
+    """
+    dx, dy, _dz = layout.spacing
+    nx, ny, _nz = layout.shape
+    fluid = layout.fluid
+    pidx = layout.pressure_index
+    eta = np.where(fluid, np.asarray(viscosity, dtype=float), 0.0)
+    if np.any(eta[fluid] <= 0.0) or not np.all(np.isfinite(eta[fluid])):
+        raise ValueError("viscosity must be positive and finite in every fluid cell")
+    slip_top = np.broadcast_to(np.asarray(slip_top, dtype=float), (nx, ny))
+    slip_bottom = np.broadcast_to(np.asarray(slip_bottom, dtype=float), (nx, ny))
+    n_u = layout.velocity_size
+    n_p = layout.pressure_size
+    volume = layout.volume
+    height = layout.height
+    rows = _Rows()
+
+    ii, jj, kk = np.nonzero(fluid)
+    cell = pidx[ii, jj, kk]
+    v_cell = volume[ii, jj, kk]
+    weight = 2.0 * eta[ii, jj, kk] * v_cell
+    # normal strain rates, flux form: D_xx = (A_e u_e - A_w u_w) / V
+    rows.add(
+        [
+            (layout.u_index[ii + 1, jj, kk], layout.u_area[ii + 1, jj, kk] / v_cell),
+            (layout.u_index[ii, jj, kk], -layout.u_area[ii, jj, kk] / v_cell),
+        ],
+        weight, -1, [cell],
+    )  # fmt: skip
+    rows.add(
+        [
+            (layout.v_index[ii, jj + 1, kk], layout.v_area[ii, jj + 1, kk] / v_cell),
+            (layout.v_index[ii, jj, kk], -layout.v_area[ii, jj, kk] / v_cell),
+        ],
+        weight, -1, [cell],
+    )  # fmt: skip
+    top_cell = kk == layout.last[ii, jj]
+    lift_zz = np.where(top_cell, -wall_speed * dx * dy / v_cell, 0.0)
+    rows.add(
+        [
+            (layout.w_index[ii, jj, kk + 1], dx * dy / v_cell),
+            (layout.w_index[ii, jj, kk], -dx * dy / v_cell),
+        ],
+        weight, -1, [cell], lift=lift_zz,
+    )  # fmt: skip
+
+    centre = np.where(layout.is_open, 0.5 * (layout.top + layout.bottom), np.nan)
+    for transpose in (False, True):
+        _lateral_rows(rows, layout, eta, centre, slip_top, slip_bottom, slip_side, transpose)
+    _in_plane_shear_rows(rows, layout, eta, height)
+
+    E = rows.matrix(rows.entries, n_u)
+    weights = np.concatenate(rows.weights)
+    kind = np.concatenate(rows.kinds)
+    lift = np.concatenate(rows.lifts)
+    WE = sp.diags(weights) @ E
+    A = (E.T @ WE).tocsr()
+    V = rows.matrix(rows.vertical, n_u)
+    vertical = (V.T @ sp.diags(weights) @ V).tocsr()
+    in_plane_diagonal = A.diagonal() - vertical.diagonal()
+    if rows.cells:
+        crow = np.concatenate([c[0] for c in rows.cells])
+        ccol = np.concatenate([c[1] for c in rows.cells])
+        cells = sp.csr_matrix((np.ones(crow.size), (ccol, crow)), shape=(n_p, rows.count))
+    else:
+        cells = sp.csr_matrix((n_p, rows.count))
+
+    # constraint rows B u = outflow of each fluid cell (m^3/s); fluid cells are numbered
+    # in C order, the order of the normal-strain rows
+    B = sp.csr_matrix(sp.diags(v_cell) @ (E[:n_p] + E[n_p : 2 * n_p] + E[2 * n_p : 3 * n_p]))
+    g = np.zeros(n_p)
+    g[cell] = -lift_zz * v_cell
+    if outflow is not None:
+        g[cell] += np.asarray(outflow, dtype=float)[ii, jj, kk]
+    f = -(E.T @ (weights * lift))
+    if body_force is not None:
+        f += _face_forces(layout, np.asarray(body_force, dtype=float))
+    columns = _column_ids(layout)
+    return StokesSystem(
+        layout=layout, A=A, B=B, f=f, g=g, E=E, lift=lift, weights=weights, kind=kind,
+        cells=cells, vertical=vertical, in_plane_diagonal=in_plane_diagonal, columns=columns,
+        viscosity=eta, wall_speed=float(wall_speed),
+    )  # fmt: skip
+
+
+def _lateral_rows(rows, layout, eta, centre, slip_top, slip_bottom, slip_side, transpose):
+    """Shear rows in the (lateral, z) plane for u (``transpose=False``) or v, and the
+    wall rows of that lateral component (upper/lower mold, side walls) and of w."""
+    dx, dy, _ = layout.spacing
+    if transpose:
+        dx, dy = dy, dx
+    index = _swap(layout.u_index if not transpose else layout.v_index, transpose)
+    area = _swap(layout.u_area if not transpose else layout.v_area, transpose)
+    face_z = _swap(layout.u_z if not transpose else layout.v_z, transpose)
+    w_index = _swap(layout.w_index, transpose)
+    fluid = _swap(layout.fluid, transpose)
+    is_open = _swap(layout.is_open, transpose)
+    pidx = _swap(layout.pressure_index, transpose)
+    e = _swap(eta, transpose)
+    zc = _swap(centre, transpose)
+    first = layout.first.T if transpose else layout.first
+    last = layout.last.T if transpose else layout.last
+    s_top = slip_top.T if transpose else slip_top
+    s_bottom = slip_bottom.T if transpose else slip_bottom
+    n0, _n1, _nz = fluid.shape
+    plane = 2 if transpose else 1  # shear component code: xz for u, yz for v
+
+    # interior edges (face i in 1..n0-1, z plane k in 1..nz-1): gamma = du/dz + dw/dx
+    f4 = fluid[:-1, :, :-1] & fluid[1:, :, :-1] & fluid[:-1, :, 1:] & fluid[1:, :, 1:]
+    i, j, k = np.nonzero(f4)
+    i, k = i + 1, k + 1
+    lower_u, upper_u = index[i, j, k - 1], index[i, j, k]
+    ok = (lower_u >= 0) & (upper_u >= 0)
+    i, j, k, lower_u, upper_u = i[ok], j[ok], k[ok], lower_u[ok], upper_u[ok]
+    dzc = face_z[i, j, k] - face_z[i, j, k - 1]
+    eta_edge = 0.25 * (e[i - 1, j, k - 1] + e[i, j, k - 1] + e[i - 1, j, k] + e[i, j, k])
+    cells = [pidx[i - 1, j, k - 1], pidx[i, j, k - 1], pidx[i - 1, j, k], pidx[i, j, k]]
+    vertical = [(upper_u, 1.0 / dzc), (lower_u, -1.0 / dzc)]
+    rows.add(
+        [*vertical, (w_index[i, j, k], 1.0 / dx), (w_index[i - 1, j, k], -1.0 / dx)],
+        eta_edge * dx * dy * dzc, plane, cells, vertical_terms=vertical,
+    )  # fmt: skip
+
+    # mold walls on the lateral component: upper (level == last) and lower (== first)
+    fluid_pad = _pad(fluid, 0, False)
+    eta_pad = _pad(e, 0, 0.0)
+    pidx_pad = _pad(pidx, 0, -1)
+    i, j, k = np.nonzero(index >= 0)
+    u = index[i, j, k]
+    half = 0.5 * area[i, j, k] / dy
+    for level, slip in ((last, s_top), (first, s_bottom)):
+        level_pad = _pad(level, 0, -2)
+        slip_pad = _pad(slip, 0, 0.0)
+        sides = []
+        for side in (i, i + 1):  # the cells on both sides of face i in the padded arrays
+            wall = fluid_pad[side, j, k] & (level_pad[side, j] == k)
+            sides.append(wall)
+        count = sides[0].astype(float) + sides[1]
+        eta_wall = np.where(
+            count > 0,
+            (sides[0] * eta_pad[i, j, k] + sides[1] * eta_pad[i + 1, j, k]) / np.maximum(count, 1),
+            0.0,
+        )
+        lam = np.maximum(
+            np.where(sides[0], slip_pad[i, j], 0.0), np.where(sides[1], slip_pad[i + 1, j], 0.0)
+        )
+        wall_area = dx * dy * count / 2.0
+        cells = [
+            np.where(s, pidx_pad[side, j, k], -1) for s, side in zip(sides, (i, i + 1), strict=True)
+        ]
+        _wall_rows(rows, u, half, eta_wall, lam, wall_area, cells, plane)
+
+    # side walls of the lateral component (neighbours across the other lateral axis)
+    open_pad2 = _pad(_pad(is_open, 0, False), 1, False)
+    fluid_pad2 = _pad(_pad(fluid, 0, False), 1, False)
+    for step in (-1, 1):
+        closed = [~open_pad2[side, j + 1 + step, k] for side in (i, i + 1)]
+        adjacent = [fluid_pad2[side, j + 1, k] for side in (i, i + 1)]
+        count = (closed[0] & adjacent[0]).astype(float) + (closed[1] & adjacent[1])
+        edge = _outlet_mask(layout, transpose, j, step)
+        count = np.where(edge, 0.0, count)
+        walls = [closed[0] & adjacent[0], closed[1] & adjacent[1]]
+        eta_wall = np.where(
+            count > 0,
+            (walls[0] * eta_pad[i, j, k] + walls[1] * eta_pad[i + 1, j, k]) / np.maximum(count, 1),
+            0.0,
+        )
+        wall_area = dx * area[i, j, k] / dy * count / 2.0
+        _wall_rows(rows, u, np.full(u.size, 0.5 * dy), eta_wall, slip_side, wall_area, [], 0)
+
+    # side walls of w: the column on the other side of the lateral axis is closed
+    iw, jw, kw = np.nonzero(w_index >= 0)
+    ww = w_index[iw, jw, kw]
+    for step in (-1, 1):
+        neighbour = iw + step
+        inside = (neighbour >= 0) & (neighbour < n0)
+        nb = np.clip(neighbour, 0, n0 - 1)
+        closed = ~inside | (~is_open[nb, jw, kw - 1] & ~is_open[nb, jw, kw])
+        side_name = ("y" if transpose else "x") + ("-" if step < 0 else "+")
+        if side_name in layout.open_sides:
+            closed &= inside
+        dzc = zc[iw, jw, kw] - zc[iw, jw, kw - 1]
+        eta_wall = 0.5 * (e[iw, jw, kw - 1] + e[iw, jw, kw])
+        wall_area = np.where(closed, dy * dzc, 0.0)
+        cells = [pidx[iw, jw, kw - 1], pidx[iw, jw, kw]]
+        _wall_rows(
+            rows, ww, np.full(ww.size, 0.5 * dx), eta_wall, slip_side, wall_area, cells, plane
+        )
+
+
+def _outlet_mask(layout: Layout, transpose: bool, j: np.ndarray, step: int) -> np.ndarray:
+    """True where the neighbour across the other lateral axis is outside an open side."""
+    n1 = layout.shape[0 if transpose else 1]
+    name = ("x" if transpose else "y") + ("-" if step < 0 else "+")
+    outside = (j + step < 0) | (j + step >= n1)
+    return outside & (name in layout.open_sides)
+
+
+def _wall_rows(rows, unknown, distance, eta_wall, slip, wall_area, cells, component):
+    """Wall rows ``gamma = -u / (d + eta / lambda)`` with weight ``eta A (d + eta/lambda)``
+    (the Robin term ``beta u^2 A``); rows with zero area or zero slip coefficient add
+    nothing and are skipped."""
+    slip = np.broadcast_to(np.asarray(slip, dtype=float), unknown.shape)
+    keep = (wall_area > 0) & (slip > 0) & (eta_wall > 0)
+    if not np.any(keep):
+        return
+    unknown, distance, eta_wall = unknown[keep], distance[keep], eta_wall[keep]
+    slip, wall_area = slip[keep], wall_area[keep]
+    cells = [c[keep] for c in cells]
+    with np.errstate(divide="ignore"):
+        reach = distance + np.where(np.isinf(slip), 0.0, eta_wall / slip)
+    terms = [(unknown, -1.0 / reach)]
+    rows.add(terms, eta_wall * wall_area * reach, component, cells, vertical_terms=terms)
+
+
+def _in_plane_shear_rows(rows, layout, eta, height):
+    """Edges (x face i, y face j, level k) whose four cells are fluid:
+    ``gamma_xy = du/dy + dv/dx``."""
+    dx, dy, _ = layout.spacing
+    fluid = layout.fluid
+    pidx = layout.pressure_index
+    f4 = fluid[:-1, :-1] & fluid[1:, :-1] & fluid[:-1, 1:] & fluid[1:, 1:]
+    i, j, k = np.nonzero(f4)
+    i, j = i + 1, j + 1
+    u_lo, u_hi = layout.u_index[i, j - 1, k], layout.u_index[i, j, k]
+    v_lo, v_hi = layout.v_index[i - 1, j, k], layout.v_index[i, j, k]
+    ok = (u_lo >= 0) & (u_hi >= 0) & (v_lo >= 0) & (v_hi >= 0)
+    i, j, k = i[ok], j[ok], k[ok]
+    u_lo, u_hi, v_lo, v_hi = u_lo[ok], u_hi[ok], v_lo[ok], v_hi[ok]
+    corners = [(i - 1, j - 1), (i, j - 1), (i - 1, j), (i, j)]
+    eta_edge = 0.25 * sum(eta[a, b, k] for a, b in corners)
+    h_edge = 0.25 * sum(height[a, b, k] for a, b in corners)
+    cells = [pidx[a, b, k] for a, b in corners]
+    rows.add(
+        [(u_hi, 1.0 / dy), (u_lo, -1.0 / dy), (v_hi, 1.0 / dx), (v_lo, -1.0 / dx)],
+        eta_edge * dx * dy * h_edge, 0, cells,
+    )  # fmt: skip
+
+
+def _face_forces(layout: Layout, body_force: np.ndarray) -> np.ndarray:
+    """Body force density (nx, ny, nz, 3) N/m^3 on the face unknowns in N: the mean of
+    the two cells (fluid ones) times the face's control volume."""
+    n_u = layout.velocity_size
+    out = np.zeros(n_u)
+    fluid = layout.fluid
+    for component, (index, axis) in enumerate(
+        ((layout.u_index, 0), (layout.v_index, 1), (layout.w_index, 2))
+    ):
+        density = np.where(fluid, body_force[..., component] * layout.volume, 0.0)
+        padded = _pad(density, axis, 0.0)
+        lo = [slice(None)] * 3
+        hi = [slice(None)] * 3
+        lo[axis] = slice(None, -1)
+        hi[axis] = slice(1, None)
+        share = 0.5 * (padded[tuple(lo)] + padded[tuple(hi)])
+        on = index >= 0
+        out[index[on]] = share[on]
+    return out
+
+
+def _column_ids(layout: Layout) -> np.ndarray:
+    """Id of the vertical column of faces each unknown belongs to (u and v faces of the
+    same lateral position share a column; every w unknown is its own column)."""
+    ids = []
+    offset = 0
+    for index in (layout.u_index, layout.v_index):
+        n0, n1, _nz = index.shape
+        column = np.broadcast_to(
+            (np.arange(n0)[:, None] * n1 + np.arange(n1)[None, :])[..., None], index.shape
+        )
+        on = index >= 0
+        ids.append((index[on], offset + column[on]))
+        offset += n0 * n1
+    on = layout.w_index >= 0
+    ids.append((layout.w_index[on], offset + np.arange(int(on.sum()))))
+    result = np.empty(layout.velocity_size, dtype=np.int64)
+    for index, column in ids:
+        result[index] = column
+    return result

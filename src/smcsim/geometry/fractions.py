@@ -1,0 +1,224 @@
+"""Open volume and face-area fractions of grid cells at stroke s (the FAVOR idea).
+
+Each cell footprint is sub-sampled with ``samples x samples`` columns at the centres of a
+regular sub-raster. Per column (x, y) the cavity is the interval ``[z_l, z_u]`` with
+``z_u = z_u0 - s`` clipped to ``>= z_l`` (equal outside the outline), and its open length
+in a cell ``[z_bot, z_top]`` of height dz is
+
+    l = clip(min(z_u, z_top) - max(z_l, z_bot), 0, dz).
+
+* volume fraction ``V = mean_columns(l) / dz`` (nx, ny, nz);
+* x and y face fractions: the same, sampled with ``samples`` columns along the face;
+* z face fraction: the share of ``samples^2`` columns with ``z_l <= z_face <= z_u`` and
+  ``z_u > z_l``;
+* rate ``dV/ds = mean_columns(dl/ds) / dz`` with ``dl/ds = -1`` where
+  ``z_bot < z_u <= z_top`` and ``z_u > z_l``, else 0 — the exact derivative of the sampled
+  ``V`` (at a cell edge the one for increasing stroke, as the mold closes), so the moving
+  mold conserves mass exactly. ``dV/ds <= 0``.
+
+Surface heights within ``1e-9 dz`` of a z cell edge are moved onto the edge, so that
+rounding in the interpolation or in the grid spacing cannot open or close a face or move
+the rate into the cell next to it. For flat plates every column is the same, so all
+fractions are exact. Inserts (disjoint
+boxes) close their volume: per column the open length of ``[max(z_l, b), min(z_u, t)]``
+(insert from b to t, where the column lies in its closed footprint) is subtracted, and a
+face lying on an insert's surface is closed. All lengths in m, stroke in m.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from smcsim.geometry._checks import sample_count, stroke_value
+from smcsim.geometry.charges import Insert, Stack, check_inserts_disjoint
+from smcsim.geometry.grid import CartesianGrid
+from smcsim.geometry.mold import Mold
+
+__all__ = [
+    "cell_open_fraction_rates",
+    "cell_open_fractions",
+    "column_bounds",
+    "face_open_fractions",
+    "stack_fractions",
+]
+
+_SNAP = 1e-9
+"""Relative distance (of dz) within which a surface height is moved onto a z cell edge."""
+
+
+def _sub_centres(grid: CartesianGrid, axis: int, samples: int) -> list[np.ndarray]:
+    """For each sub-sample index, the coordinates (n,) of that sub-column in every cell."""
+    edges = grid.face_coordinates(axis)[:-1]
+    step = grid.spacing[axis]
+    return [edges + step * (index + 0.5) / samples for index in range(samples)]
+
+
+def _columns(mold: Mold, grid: CartesianGrid, stroke: float, x, y):
+    """``(z_lower, z_upper)`` of the cavity at broadcast ``x``, ``y``, snapped to the z cell
+    edges within ``1e-9 dz``."""
+    origin, spacing = grid.origin[2], grid.spacing[2]
+    snapped = []
+    for height in mold.cavity_bounds(x, y, stroke):
+        edge = origin + spacing * np.rint((height - origin) / spacing)
+        snapped.append(np.where(np.abs(height - edge) <= _SNAP * spacing, edge, height))
+    return tuple(snapped)
+
+
+def _open_length(lower, upper, bottom, top) -> np.ndarray:
+    """Length (..., nz) of ``[lower, upper]`` (...) inside the cells ``[bottom, top]`` (nz,)."""
+    length = np.minimum(upper[..., None], top) - np.maximum(lower[..., None], bottom)
+    return np.maximum(length, 0.0)
+
+
+def _in_footprint(box: Insert | Stack, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    (x0, y0, _), (x1, y1, _) = box.origin, box.top_corner
+    return (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+
+
+def _column_open_length(mold, grid, stroke, x, y, inserts) -> np.ndarray:
+    """Open length (nxc, nyc, nz) of the columns at ``x (nxc, 1)``, ``y (1, nyc)``."""
+    z_edges = grid.face_coordinates(2)
+    bottom, top = z_edges[:-1], z_edges[1:]
+    lower, upper = _columns(mold, grid, stroke, x, y)
+    length = _open_length(lower, upper, bottom, top)
+    for insert in inserts:
+        covered = _in_footprint(insert, x, y)
+        blocked_low = np.maximum(lower, insert.origin[2])
+        blocked_high = np.where(covered, np.minimum(upper, insert.top_corner[2]), blocked_low)
+        length -= _open_length(blocked_low, blocked_high, bottom, top)
+    return length
+
+
+def _checked(mold: Mold, stroke: float, samples: int, inserts: Sequence[Insert]):
+    check_inserts_disjoint(mold, inserts)
+    return stroke_value(stroke), sample_count("samples", samples)
+
+
+def cell_open_fractions(
+    mold: Mold,
+    grid: CartesianGrid,
+    stroke: float = 0.0,
+    samples: int = 4,
+    inserts: Sequence[Insert] = (),
+) -> np.ndarray:
+    """Open volume fraction (nx, ny, nz) in [0, 1] of every cell at ``stroke`` (m)."""
+    stroke, samples = _checked(mold, stroke, samples, inserts)
+    total = np.zeros(grid.shape)
+    for x in _sub_centres(grid, 0, samples):
+        for y in _sub_centres(grid, 1, samples):
+            total += _column_open_length(mold, grid, stroke, x[:, None], y[None, :], inserts)
+    return np.clip(total / (samples**2 * grid.spacing[2]), 0.0, 1.0)
+
+
+def face_open_fractions(
+    mold: Mold,
+    grid: CartesianGrid,
+    stroke: float = 0.0,
+    samples: int = 4,
+    inserts: Sequence[Insert] = (),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Open area fractions in [0, 1] of the x faces (nx + 1, ny, nz), y faces
+    (nx, ny + 1, nz) and z faces (nx, ny, nz + 1) at ``stroke`` (m)."""
+    stroke, samples = _checked(mold, stroke, samples, inserts)
+    dz = grid.spacing[2]
+    x_faces, y_faces = grid.face_coordinates(0), grid.face_coordinates(1)
+    area_x = np.zeros((grid.shape[0] + 1, grid.shape[1], grid.shape[2]))
+    area_y = np.zeros((grid.shape[0], grid.shape[1] + 1, grid.shape[2]))
+    for y in _sub_centres(grid, 1, samples):
+        area_x += _column_open_length(mold, grid, stroke, x_faces[:, None], y[None, :], inserts)
+    for x in _sub_centres(grid, 0, samples):
+        area_y += _column_open_length(mold, grid, stroke, x[:, None], y_faces[None, :], inserts)
+    z_faces = grid.face_coordinates(2)
+    area_z = np.zeros((grid.shape[0], grid.shape[1], grid.shape[2] + 1))
+    for x in _sub_centres(grid, 0, samples):
+        for y in _sub_centres(grid, 1, samples):
+            lower, upper = _columns(mold, grid, stroke, x[:, None], y[None, :])
+            crossed = (lower[..., None] <= z_faces) & (z_faces <= upper[..., None])
+            crossed &= (upper > lower)[..., None]
+            for insert in inserts:
+                covered = _in_footprint(insert, x[:, None], y[None, :])[..., None]
+                crossed &= ~(
+                    covered & (insert.origin[2] <= z_faces) & (z_faces <= insert.top_corner[2])
+                )
+            area_z += crossed
+    return (
+        np.clip(area_x / (samples * dz), 0.0, 1.0),
+        np.clip(area_y / (samples * dz), 0.0, 1.0),
+        area_z / samples**2,
+    )
+
+
+def cell_open_fraction_rates(
+    mold: Mold,
+    grid: CartesianGrid,
+    stroke: float = 0.0,
+    samples: int = 4,
+    inserts: Sequence[Insert] = (),
+) -> np.ndarray:
+    """d(open volume fraction)/d(stroke) (nx, ny, nz) in 1/m (<= 0) at ``stroke`` (m), the
+    exact (right) derivative of :func:`cell_open_fractions` with the same ``samples``."""
+    stroke, samples = _checked(mold, stroke, samples, inserts)
+    z_edges = grid.face_coordinates(2)
+    bottom, top = z_edges[:-1], z_edges[1:]
+    moving = np.zeros(grid.shape)
+    for x in _sub_centres(grid, 0, samples):
+        for y in _sub_centres(grid, 1, samples):
+            lower, upper = _columns(mold, grid, stroke, x[:, None], y[None, :])
+            in_cell = (bottom < upper[..., None]) & (upper[..., None] <= top)
+            open_column = (upper > lower)[..., None]
+            moving += in_cell & open_column
+            for insert in inserts:
+                covered = _in_footprint(insert, x[:, None], y[None, :])
+                inside = covered & (upper > np.maximum(lower, insert.origin[2]))
+                inside &= upper <= insert.top_corner[2]
+                moving -= in_cell & inside[..., None]
+    return -moving / (samples**2 * grid.spacing[2])
+
+
+_COLUMN_POSITIONS = {
+    "cells": (CartesianGrid.cell_centers, CartesianGrid.cell_centers),
+    "x_faces": (CartesianGrid.face_coordinates, CartesianGrid.cell_centers),
+    "y_faces": (CartesianGrid.cell_centers, CartesianGrid.face_coordinates),
+}
+
+
+def column_bounds(
+    mold: Mold, grid: CartesianGrid, stroke: float = 0.0, where: str = "cells"
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(z_lower, z_upper)`` (m) of the cavity at the column centres (``"cells"``,
+    (nx, ny)), the x face centres (``"x_faces"``, (nx + 1, ny)) or the y face centres
+    (``"y_faces"``, (nx, ny + 1)); ``z_upper >= z_lower``, equal outside the outline."""
+    positions = _COLUMN_POSITIONS.get(where)
+    if positions is None:
+        raise ValueError(
+            f"where = {where!r} is outside the allowed set {sorted(_COLUMN_POSITIONS)}"
+        )
+    x, y = positions[0](grid, 0), positions[1](grid, 1)
+    return mold.cavity_bounds(x[:, None], y[None, :], stroke_value(stroke))
+
+
+def stack_fractions(
+    mold: Mold,
+    grid: CartesianGrid,
+    stacks: Sequence[Stack],
+    stroke: float = 0.0,
+    samples: int = 4,
+) -> np.ndarray:
+    """Volume fraction (len(stacks), nx, ny, nz) of every cell filled by each stack placed at
+    ``stroke`` (m): per column the length of ``[max(z_l, z_0), min(z_u, z_0 + l_z)]`` in the
+    cell, where the column lies in the stack's footprint."""
+    stroke, samples = stroke_value(stroke), sample_count("samples", samples)
+    z_edges = grid.face_coordinates(2)
+    bottom, top = z_edges[:-1], z_edges[1:]
+    filled = np.zeros((len(stacks), *grid.shape))
+    for x in _sub_centres(grid, 0, samples):
+        for y in _sub_centres(grid, 1, samples):
+            lower, upper = _columns(mold, grid, stroke, x[:, None], y[None, :])
+            for index, stack in enumerate(stacks):
+                covered = _in_footprint(stack, x[:, None], y[None, :])
+                low = np.maximum(lower, stack.origin[2])
+                high = np.where(covered, np.minimum(upper, stack.top_corner[2]), low)
+                filled[index] += _open_length(low, high, bottom, top)
+    return np.clip(filled / (samples**2 * grid.spacing[2]), 0.0, 1.0)

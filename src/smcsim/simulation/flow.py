@@ -1,0 +1,412 @@
+"""3D mold-filling case -> creeping-flow solver loop -> results folder.
+
+Results (architecture.md): ``history.csv`` (one row per step), ``summary.json``,
+``fields.pvd`` + ``fields/*.vtu`` (open cells: fill, velocity, pressure, density,
+temperature, viscosity, shear rate) for ParaView, ``plots/fill_*.png`` (top view of the
+fill state per output time) and ``plots/press.png`` (force and gap), and HDF5 checkpoints
+in ``checkpoints/`` every ``run.checkpoint_interval`` steps; ``restart=True`` continues
+from the newest checkpoint (the same results to within the solver tolerance: the
+preconditioner and the warm start are rebuilt).
+
+The SMC is treated as incompressible and isothermal here (each cell keeps the
+temperature of its stack); the equation of state and the energy equation are not yet
+coupled into the 3D solver.
+"""
+
+from __future__ import annotations
+
+import time as clock
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from smcsim import __version__
+from smcsim.flow.linear import FlowSolverError
+from smcsim.flow.solver import FlowSolution, FlowSolver, FlowState
+from smcsim.geometry import (
+    CartesianGrid,
+    Mold,
+    Rib,
+    Stack,
+    check_charges,
+    column_bounds,
+    dome,
+    flat_box,
+    flat_channel,
+    footprint_points,
+    from_arrays,
+    ribbed_plate,
+    stack_fractions,
+)
+from smcsim.io.checkpoint import (
+    checkpoint_name,
+    latest_checkpoint,
+    load_checkpoint,
+    save_checkpoint,
+)
+from smcsim.io.fields import PvdCollection, write_grid_vtu
+from smcsim.io.plots import plot_fill_top_view, plot_press_history
+from smcsim.io.schema import CavityFlowCase
+from smcsim.io.writers import write_csv, write_json
+from smcsim.press import ControllerState, ForceController, Press, PressProfile
+
+__all__ = ["FlowModel", "FlowRunError", "build_flow_model", "run_flow_case"]
+
+HISTORY_COLUMNS = (
+    "time_s",
+    "gap_m",
+    "speed_m_s",
+    "force_N",
+    "filled_volume_m3",
+    "smc_volume_m3",
+    "smc_mass_kg",
+    "mean_temperature_K",
+    "fluid_cells",
+    "picard_iterations",
+    "krylov_iterations",
+)
+KEPT_CHECKPOINTS = 2
+
+
+class FlowRunError(RuntimeError):
+    """The run stopped early; the outputs so far and a checkpoint are written."""
+
+
+@dataclass
+class FlowModel:
+    """Everything a run needs, built from a case: the mold (opened so the upper mold
+    touches the highest stack at stroke 0), the grid, the solver, the initial state, the
+    press and the nominal gap ``gap(stroke) = initial_gap - stroke`` in m."""
+
+    case: CavityFlowCase
+    mold: Mold
+    grid: CartesianGrid
+    solver: FlowSolver
+    initial: FlowState
+    press: Press
+    initial_gap: float
+    temperature: np.ndarray
+
+    def gap(self, stroke: float) -> float:
+        return self.initial_gap - stroke
+
+
+def _mold(case: CavityFlowCase) -> Mold:
+    shape = case.mold
+    if shape.kind == "flat_box":
+        return flat_box(shape.length, shape.width, shape.gap)
+    if shape.kind == "flat_channel":
+        return flat_channel(shape.length, shape.width, shape.gap)
+    if shape.kind == "ribbed_plate":
+        ribs = [Rib(**rib.model_dump()) for rib in shape.ribs]
+        return ribbed_plate(
+            shape.length, shape.width, shape.thickness, ribs, resolution=shape.resolution
+        )
+    return dome(shape.length, shape.width, shape.thickness, shape.height, shape.resolution)
+
+
+def _opened(mold: Mold, stacks: list[Stack]) -> Mold:
+    """A mold given by its final shape (ribbed plate, dome) with its upper half raised (or
+    lowered) so that it touches the highest point of the stacks at stroke 0: the press
+    starts open by the stacks' excess thickness."""
+    clearance = np.inf
+    for stack in stacks:
+        (x0, y0, z0), (lx, ly, lz) = stack.origin, stack.size
+        x, y = footprint_points(mold, (x0, y0), (x0 + lx, y0 + ly))
+        clearance = min(clearance, float(np.min(mold.upper_at(x, y) - (z0 + lz))))
+    if clearance == 0.0:
+        return mold
+    return from_arrays(
+        mold.x, mold.y, mold.lower, mold.upper - clearance, mold.inside,
+        open_sides=mold.open_sides, name=mold.name,
+    )  # fmt: skip
+
+
+def build_flow_model(case: CavityFlowCase) -> FlowModel:
+    """Validate the case against its geometry and build the solver and initial state.
+
+    Raises ``ValueError`` (naming the field) for stacks outside the cavity, thicker than
+    the initial gap or overlapping, and for a grid with fewer than two cells across the
+    final gap."""
+    stacks = [Stack(**stack.model_dump()) for stack in case.charge]
+    mold = _mold(case)
+    if case.mold.kind not in ("flat_box", "flat_channel"):  # flat molds give the start gap
+        mold = _opened(mold, stacks)
+    check_charges(mold, stacks)
+    grid = CartesianGrid.covering(mold, case.grid.spacing)
+    gaps = np.where(mold.inside, mold.upper - mold.lower, np.inf)
+    initial_gap = float(np.min(gaps))
+    if case.run.final_gap is not None:
+        if case.run.final_gap >= initial_gap:
+            raise ValueError(
+                f"run.final_gap = {case.run.final_gap!r} m must be below the initial gap "
+                f"{initial_gap!r} m"
+            )
+        grid.check_gap_resolution(case.run.final_gap)
+    fractions = stack_fractions(mold, grid, stacks)
+    volume = fractions.sum(axis=0) * grid.cell_volume
+    filled = fractions.sum(axis=0)
+    temperatures = np.array([stack.temperature for stack in stacks])
+    temperature = np.where(
+        filled > 0,
+        np.einsum("s...,s->...", fractions, temperatures) / np.maximum(filled, 1e-300),
+        float(np.mean(temperatures)),
+    )
+    profile = PressProfile.from_pairs(case.press.profile)
+    controller = None
+    if case.press.max_force is not None:
+        controller = ForceController.for_profile(
+            profile, max_force=case.press.max_force, proportional=case.press.proportional_gain,
+            integral=case.press.integral_gain, error_scale=case.press.error_scale,
+        )  # fmt: skip
+    press = Press(profile=profile, controller=controller, compliance=case.press.stiffness)
+    if case.run.final_gap is not None and controller is None:
+        profile.time_to_close(initial_gap, case.run.final_gap)
+
+    def bounds(stroke: float):
+        return column_bounds(mold, grid, stroke, where="cells")
+
+    solver = FlowSolver(
+        spacing=grid.spacing, z_edges=grid.face_coordinates(2), bounds=bounds,
+        viscosity=case.material.viscosity, temperature=temperature, friction=case.friction,
+        side_friction=case.side_friction, open_sides=mold.open_sides, rtol=case.run.rtol,
+    )  # fmt: skip
+    state = FlowState(
+        time=0.0, stroke=0.0, smc_volume=volume, fluid=np.zeros(grid.shape, dtype=bool),
+        last_step=case.run.max_step,
+    )  # fmt: skip
+    state = solver.settle(state)
+    return FlowModel(case, mold, grid, solver, state, press, initial_gap, temperature)
+
+
+@dataclass
+class FlowRun:
+    """A finished (or stopped) run: history rows, summary and the output folder."""
+
+    columns: tuple[str, ...]
+    rows: list[list[float]]
+    summary: dict
+    out: Path
+    error: str | None = None
+
+    def column(self, name: str) -> np.ndarray:
+        return np.array([row[self.columns.index(name)] for row in self.rows])
+
+
+def _sensor_pressures(model: FlowModel, solution: FlowSolution) -> list[float]:
+    """Mean pressure (Pa) over the fluid cells of the column under each sensor (0 where
+    the column holds no fluid)."""
+    values = []
+    if not model.case.sensors:
+        return values
+    layout = solution.layout
+    pressure = np.zeros(layout.shape)
+    pressure[layout.fluid] = solution.p
+    (x0, y0, _), (dx, dy, _) = model.grid.origin, model.grid.spacing
+    nx, ny, _ = layout.shape
+    for x, y in model.case.sensors:
+        i = min(max(int((x - x0) // dx), 0), nx - 1)
+        j = min(max(int((y - y0) // dy), 0), ny - 1)
+        fluid = layout.fluid[i, j]
+        values.append(float(pressure[i, j][fluid].mean()) if np.any(fluid) else 0.0)
+    return values
+
+
+def _write_fields(model: FlowModel, solution: FlowSolution, state: FlowState, out: Path, index):
+    layout = solution.layout
+    fields = solution.cell_fields()
+    fill = np.divide(
+        state.smc_volume, layout.volume, out=np.zeros(layout.shape), where=layout.volume > 0
+    )
+    density = model.case.material.density
+    cell_data = {
+        "fill": fill,
+        "fluid": layout.fluid.astype(np.uint8),
+        "velocity_m_s": fields["velocity"],
+        "pressure_Pa": fields["pressure"],
+        "density_kg_m3": np.where(fill > 0, density, 0.0),
+        "temperature_K": np.broadcast_to(model.temperature, layout.shape),
+        "viscosity_Pa_s": fields["viscosity"],
+        "shear_rate_1_s": fields["shear_rate"],
+    }
+    path = out / "fields" / f"fields_{index:05d}.vtu"
+    write_grid_vtu(
+        path, model.grid.origin, model.grid.spacing, model.grid.shape, cell_data,
+        active=layout.is_open,
+    )  # fmt: skip
+    thickness = state.smc_volume.sum(axis=2) / (model.grid.spacing[0] * model.grid.spacing[1])
+    plot_fill_top_view(
+        out / "plots" / f"fill_{index:05d}.png", model.grid.origin, model.grid.spacing,
+        thickness, title=f"{model.case.name}: SMC thickness at t = {state.time:.3f} s",
+    )  # fmt: skip
+    return path
+
+
+def _checkpoint(
+    out: Path, step: int, state: FlowState, press_state: ControllerState, speed: float,
+    rows, output_index: int, next_output: float, case: CavityFlowCase,
+) -> None:  # fmt: skip
+    folder = out / "checkpoints"
+    scalars = {
+        "step": step, "time": state.time, "stroke": state.stroke, "last_step": state.last_step,
+        "outflow_volume": state.outflow_volume, "speed": speed, "output_index": output_index,
+        "next_output": next_output, "press_step": press_state.step,
+        "press_time": press_state.time,
+        "press_speed": np.nan if press_state.speed is None else press_state.speed,
+        "press_switch_step": -1 if press_state.switch_step is None else press_state.switch_step,
+        "press_switch_time": np.nan if press_state.switch_time is None else press_state.switch_time,
+        "press_error_sum": press_state.error_sum,
+    }  # fmt: skip
+    arrays = {
+        "smc_volume": state.smc_volume,
+        "fluid": state.fluid,
+        "history": np.array(rows, dtype=float).reshape(len(rows), -1),
+    }
+    save_checkpoint(folder / checkpoint_name(step), arrays, scalars, {"case": case.model_dump()})
+    kept = sorted(folder.glob("checkpoint_*.h5"))
+    for old in kept[:-KEPT_CHECKPOINTS]:
+        old.unlink(missing_ok=True)
+
+
+def _restore(out: Path, model: FlowModel):
+    path = latest_checkpoint(out / "checkpoints")
+    if path is None:
+        raise FileNotFoundError(f"no checkpoint in {out / 'checkpoints'} to restart from")
+    checkpoint = load_checkpoint(path)
+    s, a = checkpoint.scalars, checkpoint.arrays
+    state = FlowState(
+        time=s["time"], stroke=s["stroke"], smc_volume=a["smc_volume"],
+        fluid=a["fluid"].astype(bool), last_step=s["last_step"],
+        outflow_volume=s["outflow_volume"],
+    )  # fmt: skip
+    press_state = ControllerState(
+        step=int(s["press_step"]), time=s["press_time"],
+        speed=None if np.isnan(s["press_speed"]) else s["press_speed"],
+        switch_step=None if s["press_switch_step"] < 0 else int(s["press_switch_step"]),
+        switch_time=None if np.isnan(s["press_switch_time"]) else s["press_switch_time"],
+        error_sum=s["press_error_sum"],
+    )  # fmt: skip
+    rows = [list(row) for row in a["history"]]
+    return (state, press_state, s["speed"], rows, int(s["step"]), int(s["output_index"]),
+            s["next_output"])  # fmt: skip
+
+
+def run_flow_case(
+    case: CavityFlowCase,
+    out: str | Path,
+    *,
+    restart: bool = False,
+    progress: Callable[[dict], None] | None = None,
+) -> FlowRun:
+    """Run a 3D case and write its results folder (see the module docstring).
+
+    ``progress`` is called after every step with a dict (time, gap, force, fill).
+    Raises :class:`FlowRunError` if the solver stops (outputs and a checkpoint stay).
+    """
+    out = Path(out)
+    start = clock.perf_counter()
+    model = build_flow_model(case)
+    solver, run = model.solver, case.run
+    sensor_columns = tuple(f"sensor_{k + 1}_Pa" for k in range(len(case.sensors)))
+    columns = HISTORY_COLUMNS + sensor_columns
+    pvd_path = out / "fields.pvd"
+    if restart:
+        state, press_state, speed, rows, step, output_index, next_output = _restore(out, model)
+        pvd = PvdCollection.from_existing(pvd_path, restart_time=state.time)
+    else:
+        state = model.initial
+        press_state = model.press.initial_state()
+        speed, press_state = model.press.commanded_speed(
+            model.initial_gap, 0.0, run.max_step, press_state
+        )
+        rows, step, output_index, next_output = [], 0, 0, 0.0
+        pvd = PvdCollection(pvd_path)
+    initial_volume = float(model.initial.smc_volume.sum())
+    cavity_volume = None
+    error = None
+    fill_time = None
+    solution = None
+    while True:
+        gap = model.gap(state.stroke)
+        try:
+            solution = solver.solve(state, speed)
+        except FlowSolverError as failure:
+            error = f"t = {state.time:.6g} s, gap {gap:.6g} m: {failure}"
+            _checkpoint(out, step, state, press_state, speed, rows, output_index, next_output,
+                        case)  # fmt: skip
+            break
+        layout = solution.layout
+        if cavity_volume is None:
+            cavity_volume = float(layout.volume.sum())
+        filled = float(layout.volume[layout.fluid].sum())
+        smc = float(state.smc_volume.sum())
+        row = [
+            state.time, gap, speed, solution.force, filled, smc,
+            smc * case.material.density,
+            float(np.sum(model.temperature * state.smc_volume) / max(smc, 1e-300)),
+            int(layout.fluid.sum()), solution.picard_iterations, solution.krylov_iterations,
+            *_sensor_pressures(model, solution),
+        ]  # fmt: skip
+        rows.append(row)
+        cavity_full = bool(np.all(layout.fluid[layout.is_open]))
+        done = (
+            (run.final_gap is not None and gap <= run.final_gap * (1 + 1e-9))
+            or (run.end_time is not None and state.time >= run.end_time * (1 - 1e-12))
+            or cavity_full
+            or step >= run.max_steps
+        )
+        if state.time >= next_output - 1e-12 or done:
+            path = _write_fields(model, solution, state, out, output_index)
+            pvd.add(state.time, path)
+            output_index += 1
+            next_output = output_index * run.output_interval
+        if progress is not None:
+            progress({"time": state.time, "gap": gap, "force": solution.force,
+                      "fill": filled / max(cavity_volume, 1e-300)})  # fmt: skip
+        if cavity_full and fill_time is None:
+            fill_time = state.time
+        if done:
+            break
+        dt = min(solver.stable_step(solution, speed, run.front_fraction), run.max_step)
+        if run.end_time is not None:
+            dt = min(dt, run.end_time - state.time)
+        if run.final_gap is not None and speed > 0:
+            dt = min(dt, (gap - run.final_gap) / speed)
+        dt = min(dt, max(next_output - state.time, 1e-9 * run.output_interval))
+        state = solver.advance(state, solution, dt, speed)
+        speed, press_state = model.press.commanded_speed(
+            model.gap(state.stroke), solution.force, dt, press_state
+        )
+        step += 1
+        if step % run.checkpoint_interval == 0:
+            _checkpoint(out, step, state, press_state, speed, rows, output_index, next_output,
+                        case)  # fmt: skip
+    forces = [row[3] for row in rows]
+    summary = {
+        "case": case.name,
+        "smcsim_version": __version__,
+        "steps": step,
+        "grid_shape": list(model.grid.shape),
+        "grid_spacing_m": list(model.grid.spacing),
+        "switch_time_s": press_state.switch_time,
+        "fill_time_s": fill_time,
+        "max_force_N": max(forces) if forces else None,
+        "final_gap_m": model.gap(state.stroke),
+        "smc_volume_change": float(state.smc_volume.sum()) / initial_volume - 1.0,
+        "outflow_volume_m3": state.outflow_volume,
+        "krylov_iterations": int(sum(row[10] for row in rows)),
+        "wall_time_s": clock.perf_counter() - start,
+        "error": error,
+    }
+    write_csv(out / "history.csv", columns, np.array(rows, dtype=float))
+    write_json(out / "summary.json", summary)
+    if rows:
+        history = np.array(rows, dtype=float)
+        plot_press_history(out / "plots" / "press.png", history[:, 0], history[:, 1],
+                           history[:, 3], title=case.name)  # fmt: skip
+    result = FlowRun(columns, rows, summary, out, error)
+    if error is not None:
+        raise FlowRunError(f"the 3D flow solve stopped at {error}; results so far are in {out}")
+    return result

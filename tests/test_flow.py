@@ -1,0 +1,196 @@
+"""Verification of the 3D creeping-flow solver (smcsim.flow)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from smcsim.flow.layout import Layout, column_cells
+from smcsim.flow.linear import solve
+from smcsim.flow.solver import FlowSolver, FlowState
+from smcsim.flow.stokes import assemble
+from smcsim.rheology.friction import friction_law
+from smcsim.rheology.paste import CrossWLFViscosity, NewtonianViscosity
+
+ETA = 1.0e5
+SPEED = 1.667e-3
+
+
+def channel_layout(nx, ny, nz, spacing, gap, fluid_columns):
+    _dx, _dy, dz = spacing
+    z_edges = np.arange(nz + 1) * dz
+    fluid = np.zeros((nx, ny, nz), dtype=bool)
+    fluid[:fluid_columns] = True
+    return Layout.build(
+        spacing, z_edges, np.zeros((nx, ny)), np.full((nx, ny), gap), fluid
+    )  # fmt: skip
+
+
+def face_field(layout, u, index):
+    out = np.zeros(index.shape)
+    on = index >= 0
+    out[on] = u[index[on]]
+    return out
+
+
+def test_partial_cells_are_merged_and_volumes_add_up():
+    z_edges = np.arange(6) * 1.0e-3
+    z_lower = np.array([[0.0, 0.3e-3, 0.0]])
+    z_upper = np.array([[4.6e-3, 4.3e-3, 0.4e-3]])
+    is_open, bottom, top, first, last = column_cells(z_edges, z_lower, z_upper, 1e-6)
+    assert is_open[0, 0].tolist() == [True, True, True, True, True]
+    assert is_open[0, 1].tolist() == [True, True, True, True, False]  # 0.3 mm top cell merged
+    assert top[0, 1, 3] == pytest.approx(4.3e-3) and bottom[0, 1, 0] == pytest.approx(0.3e-3)
+    assert is_open[0, 2].tolist() == [True, False, False, False, False]  # one thin cell
+    heights = np.nansum(top - bottom, axis=-1)
+    np.testing.assert_allclose(heights, (z_upper - z_lower).ravel()[None, :], rtol=1e-12)
+    assert first.tolist() == [[0, 0, 0]] and last.tolist() == [[4, 3, 0]]
+
+
+@pytest.mark.parametrize("method", ["direct", "krylov"])
+def test_plug_flow_between_free_slip_plates_is_exact(method):
+    """Free-slip plates, closed end at x = 0, free front at X: the exact solution is plug
+    flow u = hdot x / h, w = -hdot z / h, p = 2 eta hdot / h, and the force on the upper
+    mold is F = 4 eta hdot X B / h (eq. 4.49 without inertia, friction and fibers), also
+    with a partially open top cell."""
+    spacing = (1.25e-3, 1.25e-3, 1.25e-3)
+    gap, columns = 4.6e-3, 7
+    layout = channel_layout(12, 3, 5, spacing, gap, columns)
+    system = assemble(layout, np.full(layout.shape, ETA), wall_speed=SPEED)
+    u, p, report, _ = solve(system, method=method)
+    X, B = columns * spacing[0], 3 * spacing[1]
+    ux = face_field(layout, u, layout.u_index)
+    x_faces = np.arange(13) * spacing[0]
+    exact = SPEED * x_faces[: columns + 1, None, None] / gap
+    open_levels = slice(0, 4)
+    np.testing.assert_allclose(
+        ux[: columns + 1, :, open_levels], np.broadcast_to(exact, (8, 3, 4)), atol=1e-12
+    )
+    np.testing.assert_allclose(p, 2 * ETA * SPEED / gap, rtol=1e-7)
+    force = system.upper_mold_force(u, p)
+    assert force == pytest.approx(4 * ETA * SPEED * X * B / gap, rel=1e-8)
+    assert report.residual < 1e-8
+
+
+def squeeze_force(nz, method="direct"):
+    """Squeeze flow between no-slip plates, h = 1 mm, X = 40 mm, dx = 1 mm."""
+    h, dx, dy = 1.0e-3, 1.0e-3, 1.0e-2
+    layout = channel_layout(42, 1, nz, (dx, dy, h / nz), h, 40)
+    system = assemble(
+        layout, np.full(layout.shape, ETA), wall_speed=SPEED, slip_top=np.inf, slip_bottom=np.inf
+    )
+    u, p, report, _ = solve(system, method=method)
+    return system, u, p, report
+
+
+def test_squeeze_flow_force_converges_to_lubrication_at_second_order():
+    """No-slip squeeze flow: the force tends to the lubrication result
+    F = 4 eta hdot X^3 B / h^3 (within the O(h / X) end effect) and the through-thickness
+    discretisation error falls at second order."""
+    forces = [
+        (lambda s, u, p, r: s.upper_mold_force(u, p))(*squeeze_force(nz)) for nz in (4, 8, 16)
+    ]
+    order = np.log2((forces[1] - forces[0]) / (forces[2] - forces[1]))
+    assert 1.7 < order < 2.3
+    lubrication = 4 * ETA * SPEED * 0.04**3 * 1.0e-2 / 1.0e-3**3
+    assert forces[2] == pytest.approx(lubrication, rel=0.05)
+
+
+def test_dissipation_equals_press_power():
+    """Power balance of creeping flow: F hdot = viscous dissipation + wall friction."""
+    system, u, p, _ = squeeze_force(8)
+    force = system.upper_mold_force(u, p)
+    assert system.dissipation(u) == pytest.approx(force * SPEED, rel=1e-9)
+
+
+def test_krylov_solve_matches_the_direct_solve_with_a_viscosity_contrast():
+    """Random viscosity (1e4 ... 1e6 Pa s), Navier walls, in a 3D box: the preconditioned
+    GMRES solution equals the sparse LU solution."""
+    rng = np.random.default_rng(4)
+    layout = channel_layout(14, 6, 6, (1e-3, 1e-3, 0.25e-3), 1.5e-3, 10)
+    eta = 10.0 ** rng.uniform(4, 6, layout.shape)
+    system = assemble(layout, eta, wall_speed=1e-3, slip_top=3e6, slip_bottom=3e6)
+    u_direct, p_direct, _, _ = solve(system, method="direct")
+    u, p, report, _ = solve(system, method="krylov", rtol=1e-10)
+    assert report.iterations < 150
+    np.testing.assert_allclose(u, u_direct, atol=1e-8 * np.abs(u_direct).max())
+    np.testing.assert_allclose(p, p_direct, atol=1e-7 * np.abs(p_direct).max())
+
+
+def channel_solver(nx, nz, friction, viscosity=None, gap=5e-3, length=0.2):
+    dx, dy, dz = length / nx, 0.05, gap / nz
+
+    def bounds(stroke):
+        return np.zeros((nx, 1)), np.full((nx, 1), gap - stroke)
+
+    solver = FlowSolver(
+        spacing=(dx, dy, dz), z_edges=np.arange(nz + 1) * dz, bounds=bounds,
+        viscosity=viscosity or NewtonianViscosity(viscosity=ETA), temperature=300.0,
+        friction=friction,
+    )  # fmt: skip
+    centres = (np.arange(nx) + 0.5) * dx
+    volume = np.zeros((nx, 1, nz))
+    volume[centres < 0.05] = dx * dy * dz
+    state = FlowState(time=0.0, stroke=0.0, smc_volume=volume, fluid=volume > 0, last_step=1.0)
+    return solver, state
+
+
+def compress(solver, state, final_gap, gap=5e-3, tau0=0.0):
+    """Close the channel to ``final_gap``; returns (gaps, relative force errors against
+    eq. 4.49 without inertia, initial volume, final state)."""
+    gaps, errors = [], []
+    initial = state.smc_volume.sum()
+    while gap - state.stroke > final_gap * (1 + 1e-9):
+        h = gap - state.stroke
+        solution = solver.solve(state, SPEED)
+        X = 0.05 * gap / h
+        analytical = 0.05 * (4 * ETA * SPEED * X / h + tau0 * X**2 / h)
+        gaps.append(h)
+        errors.append(solution.force / analytical - 1)
+        dt = min(solver.stable_step(solution, SPEED, 0.25), (h - final_gap) / SPEED)
+        state = solver.advance(state, solution, dt, SPEED)
+    return np.array(gaps), np.array(errors), initial, state
+
+
+def test_linear_compression_matches_eq_4_49_and_conserves_volume():
+    """Frictionless channel, Newtonian, incompressible: the force follows eq. 4.49 within
+    5 % from h0 = 5 mm to 2 mm on a coarse grid (2.5 x 50 x 1 mm), and the SMC volume is
+    conserved to rounding; the filled volume equals the stack volume (within the partly
+    filled front cells)."""
+    solver, state = channel_solver(80, 5, friction_law("free_slip"))
+    _gaps, errors, initial, final = compress(solver, state, 2e-3)
+    assert np.abs(errors).max() < 0.05
+    assert final.smc_volume.sum() == pytest.approx(initial, rel=1e-12)
+    layout = solver.layout(final)
+    filled = layout.volume[layout.fluid].sum()
+    assert filled == pytest.approx(initial, rel=0.05)
+
+
+def test_linear_compression_error_falls_with_the_grid():
+    """Refining dx and dz by two lowers the mean force error against eq. 4.49 (the
+    front cell enters the solve only when full: an O(dx / X) error)."""
+    coarse = compress(*channel_solver(40, 5, friction_law("free_slip")), 3e-3)[1]
+    fine = compress(*channel_solver(80, 10, friction_law("free_slip")), 3e-3)[1]
+    assert np.abs(fine).mean() < 0.75 * np.abs(coarse).mean()
+
+
+def test_constant_wall_friction_adds_the_friction_term_of_eq_4_49():
+    """Constant friction tau0 = 10 kPa on both mold faces: the force follows
+    F = B (4 eta hdot X / h + tau0 X^2 / h) within 6 % on the coarse grid."""
+    friction = friction_law("constant", stress=1.0e4)
+    solver, state = channel_solver(80, 5, friction)
+    _gaps, errors, _, _ = compress(solver, state, 3e-3, tau0=1.0e4)
+    assert np.abs(errors).max() < 0.06
+
+
+def test_shear_thinning_viscosity_is_iterated_to_convergence():
+    """Cross-WLF paste: the Picard iterations converge and the viscosity of every fluid
+    cell equals the model at the cell's final shear rate."""
+    paste = CrossWLFViscosity()
+    solver, state = channel_solver(20, 4, friction_law("hydrodynamic", coefficient=3e6), paste)
+    solution = solver.solve(state, SPEED)
+    assert 1 < solution.picard_iterations < solver.picard_iterations
+    fields = solution.cell_fields()
+    fluid = solution.layout.fluid
+    expected = paste(300.0, fields["shear_rate"][fluid])
+    np.testing.assert_allclose(solution.viscosity[fluid], expected, rtol=1e-3)
