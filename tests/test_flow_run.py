@@ -141,10 +141,14 @@ final_gap = 0.003
         ({"charge": [{"origin": [0.09, 0.0, 0.0], "size": [0.03, 0.02, 0.004]}]}, "stack"),
         ({"charge": [{"size": [0.03, 0.02, 0.006]}]}, "thicker|gap"),
         (
-            {"charge": [{"size": [0.03, 0.02, 0.004]},
-                        {"origin": [0.02, 0.0, 0.0], "size": [0.03, 0.02, 0.004]}]},
+            {
+                "charge": [
+                    {"size": [0.03, 0.02, 0.004]},
+                    {"origin": [0.02, 0.0, 0.0], "size": [0.03, 0.02, 0.004]},
+                ]
+            },
             "overlap",
-        ),  # fmt: skip
+        ),
         ({"grid": {"spacing": [0.005, 0.02, 0.002]}}, "dz <="),
     ],
 )
@@ -162,7 +166,7 @@ def test_cases_that_cannot_work_fail_before_computing(tmp_path, changes, message
 def test_non_positive_viscosity_is_a_case_error(tmp_path):
     from smcsim.io.schema import CaseError
 
-    with pytest.raises(CaseError, match="material.viscosity"):
+    with pytest.raises(CaseError, match=r"material\.viscosity"):
         load_case(
             _write_small_case(tmp_path), {"material.viscosity": {"model": "newtonian",
                                                                  "viscosity": 0.0}}

@@ -1,6 +1,6 @@
 """Solvers for the saddle-point system of :mod:`smcsim.flow.stokes`.
 
-``"krylov"`` (default): flexible GMRES (pyamg) on the diagonally scaled system with a
+``"krylov"`` (default): right-preconditioned GMRES on the diagonally scaled system with a
 block upper-triangular preconditioner
 
     P = [A~  B^T]      A~^-1: one smoothed-aggregation AMG V-cycle per velocity component
@@ -97,61 +97,227 @@ def _amg(matrix: sp.csr_matrix):
         postsmoother=("gauss_seidel", {"sweep": "symmetric"}),
         max_coarse=200,
     )
+    for level in ml.levels[1:]:
+        level.A = level.A.tocsr()  # Gauss-Seidel on CSR is faster than on 1 x 1 BSR blocks
     operator = ml.aspreconditioner(cycle="V")
     return operator.matvec
 
 
-def _column_inverse(system: StokesSystem) -> sp.csr_matrix:
-    """``Cz^-1`` as a sparse block-diagonal matrix over the vertical face columns."""
+def _column_blocks(system: StokesSystem):
+    """The tridiagonal vertical-column blocks of ``Cz`` over the u and v face columns
+    (see the module docstring) and its diagonal on the w unknowns.
+
+    Returns ``(lower, diagonal, upper, members, block, local, w_unknowns, w_diagonal)``:
+    ``diagonal`` (n_blocks, m) and the off-diagonals ``lower[:, k]`` (row k, column
+    k - 1) and ``upper[:, k]`` (row k, column k + 1), padded with the identity;
+    ``members`` (n_blocks, m) the unknown of each block row (-1: padding); ``block`` and
+    ``local`` (n_lateral,) the block and row of each u and v unknown; the w unknowns'
+    indices and their diagonal of ``Cz``."""
+    layout = system.layout
     n_u = system.A.shape[0]
     Cz = (system.vertical + sp.diags(VERTICAL_IN_PLANE_SHARE * system.in_plane_diagonal)).tocsr()
-    columns = system.columns
+    n_w = layout.velocity_count[2]
+    lateral = n_u - n_w
+    columns = system.columns[:lateral]
     order = np.argsort(columns, kind="stable")
     sorted_columns = columns[order]
-    starts = np.flatnonzero(np.r_[True, np.diff(sorted_columns) != 0])
-    sizes = np.diff(np.r_[starts, n_u])
-    position = np.arange(n_u) - np.repeat(starts, sizes)
-    m = int(sizes.max()) if n_u else 0
+    starts = np.flatnonzero(np.r_[True, np.diff(sorted_columns) != 0])[: max(lateral, 0)]
+    sizes = np.diff(np.r_[starts, lateral])
+    position = np.arange(lateral) - np.repeat(starts, sizes)
+    m = int(sizes.max()) if lateral else 0
     block_of = np.repeat(np.arange(starts.size), sizes)
-    local = np.empty(n_u, dtype=np.int64)
+    local = np.empty(lateral, dtype=np.int64)
     local[order] = position
-    block = np.empty(n_u, dtype=np.int64)
+    block = np.empty(lateral, dtype=np.int64)
     block[order] = block_of
-    coo = Cz.tocoo()
+    diagonal = np.ones((starts.size, m))
+    lower = np.zeros((starts.size, m))
+    upper = np.zeros((starts.size, m))
+    coo = Cz[:lateral, :lateral].tocoo()
     same = block[coo.row] == block[coo.col]
-    dense = np.zeros((starts.size, m, m))
-    np.add.at(
-        dense, (block[coo.row[same]], local[coo.row[same]], local[coo.col[same]]), coo.data[same]
-    )
-    pad = np.arange(m)[None, :] >= sizes[:, None]
-    dense[:, np.arange(m), np.arange(m)] += pad  # identity on the padding
-    inverse = np.linalg.inv(dense)
+    b, r, c, v = block[coo.row[same]], local[coo.row[same]], local[coo.col[same]], coo.data[same]
+    if np.any(np.abs(r - c) > 1):
+        raise AssertionError("the vertical column blocks of Cz must be tridiagonal")
+    diagonal[b[r == c], r[r == c]] = v[r == c]
+    lower[b[c == r - 1], r[c == r - 1]] = v[c == r - 1]
+    upper[b[c == r + 1], r[c == r + 1]] = v[c == r + 1]
     members = np.full((starts.size, m), -1, dtype=np.int64)
     members[block_of, position] = order
+    w_unknowns = np.arange(lateral, n_u)
+    return lower, diagonal, upper, members, block, local, w_unknowns, Cz.diagonal()[lateral:]
+
+
+def tridiagonal_solve(lower, diagonal, upper, rhs):
+    """Solve a batch of tridiagonal systems (Thomas algorithm, vectorised over the batch).
+
+    ``lower``, ``diagonal``, ``upper`` (n, m) with ``lower[:, 0]`` and ``upper[:, -1]``
+    unused; ``rhs`` (n, m) or (n, m, r). Returns the solution with the shape of ``rhs``.
+    The blocks here are symmetric positive definite, so no pivoting is needed."""
+    n, m = diagonal.shape
+    extra = rhs.shape[2:]
+    c = np.zeros((n, m))
+    d = np.zeros(rhs.shape)
+    expand = (slice(None),) + (None,) * len(extra)
+    c[:, 0] = upper[:, 0] / diagonal[:, 0]
+    d[:, 0] = rhs[:, 0] / diagonal[:, 0][expand]
+    for k in range(1, m):
+        denominator = diagonal[:, k] - lower[:, k] * c[:, k - 1]
+        c[:, k] = upper[:, k] / denominator
+        d[:, k] = (rhs[:, k] - lower[:, k][expand] * d[:, k - 1]) / denominator[expand]
+    x = np.empty(rhs.shape)
+    x[:, m - 1] = d[:, m - 1]
+    for k in range(m - 2, -1, -1):
+        x[:, k] = d[:, k] - c[:, k][expand] * x[:, k + 1]
+    return x
+
+
+def _full_schur(system: StokesSystem):
+    """``AMG(B Cz^-1 B^T)^-1`` (the prototype's "cc" Schur approximation; the reference
+    for :func:`_column_schur`)."""
+    lower, diagonal, upper, members, _, _, w_unknowns, w_diagonal = _column_blocks(system)
+    nb, m = diagonal.shape
+    identity = np.broadcast_to(np.eye(m), (nb, m, m))
+    inverse = tridiagonal_solve(lower, diagonal, upper, identity)
     rows = np.broadcast_to(members[:, :, None], inverse.shape)
     cols = np.broadcast_to(members[:, None, :], inverse.shape)
     keep = (rows >= 0) & (cols >= 0)
-    return sp.csr_matrix((inverse[keep], (rows[keep], cols[keep])), shape=(n_u, n_u))
+    n_u = system.A.shape[0]
+    rows = np.concatenate([rows[keep], w_unknowns])
+    cols = np.concatenate([cols[keep], w_unknowns])
+    values = np.concatenate([inverse[keep], 1.0 / w_diagonal])
+    Cinv = sp.csr_matrix((values, (rows, cols)), shape=(n_u, n_u))
+    return _amg((system.B @ Cinv @ system.B.T).tocsr())
 
 
-def build_preconditioner(system: StokesSystem) -> Preconditioner:
-    """Set up the block preconditioner (AMG hierarchies and the column blocks)."""
+def _column_schur(system: StokesSystem):
+    """Column-collapsed Schur approximation ``R^T (R B Cz^-1 B^T R^T)^-1 R``.
+
+    ``R`` sums the cells of each grid column: in a thin gap the lubrication pressure is
+    nearly uniform through the thickness, so the dominant part of the Schur complement is
+    the 2D (Reynolds-like) operator between columns, ``S_2D = (R B) Cz^-1 (R B)^T``. Each
+    vertical u or v face column couples at most two pressure columns, so ``S_2D`` needs
+    only batched tridiagonal solves ``Cz_c x = b`` with two right-hand sides per face
+    column (the column "transmissibilities"); a w unknown couples one column with
+    itself. ``S_2D`` is as small as the number of columns (sparse LU). Much cheaper to
+    set up and apply than AMG on the full ``B Cz^-1 B^T``, for the same iterations."""
+    layout = system.layout
+    _, ny, _ = layout.shape
+    ii, jj, _ = np.nonzero(layout.fluid)
+    used, compact = np.unique(ii * ny + jj, return_inverse=True)
+    n_p = compact.size
+    R = sp.csr_matrix((np.ones(n_p), (compact, np.arange(n_p))), shape=(used.size, n_p))
+    lower, diagonal, upper, _, block, local, _w_unknowns, w_diagonal = _column_blocks(system)
+    RBT = (R @ system.B).T.tocoo()
+    lateral = RBT.row < block.size
+    row, col, data = RBT.row[lateral], RBT.col[lateral], RBT.data[lateral]
+    nb, m = diagonal.shape
+    b = block[row]
+    first = np.full(nb, np.iinfo(np.int64).max)
+    np.minimum.at(first, b, col)
+    slot = (col != first[b]).astype(np.int64)
+    rhs = np.zeros((nb, m, 2))
+    rhs[b, local[row], slot] = data
+    pcol = np.full((nb, 2), -1, dtype=np.int64)
+    pcol[b, slot] = col
+    x = tridiagonal_solve(lower, diagonal, upper, rhs)
+    t = np.einsum("bma,bmc->bac", rhs, x)
+    a_index = np.broadcast_to(pcol[:, :, None], t.shape)
+    c_index = np.broadcast_to(pcol[:, None, :], t.shape)
+    keep = (a_index >= 0) & (c_index >= 0)
+    w_row = ~lateral
+    w_local = RBT.row[w_row] - block.size
+    values = np.concatenate([t[keep], RBT.data[w_row] ** 2 / w_diagonal[w_local]])
+    rows = np.concatenate([a_index[keep], RBT.col[w_row]])
+    cols = np.concatenate([c_index[keep], RBT.col[w_row]])
+    S2 = sp.csc_matrix((values, (rows, cols)), shape=(used.size, used.size))
+    inner = spla.splu(S2).solve if used.size < 200_000 else _amg(S2.tocsr())
+    RT = R.T.tocsr()
+    return lambda r: RT @ inner(R @ r)
+
+
+SCHUR_APPROXIMATIONS = {"columns": _column_schur, "full": _full_schur}
+
+
+def build_preconditioner(system: StokesSystem, schur: str = "columns") -> Preconditioner:
+    """Set up the block preconditioner (AMG hierarchies and the Schur approximation
+    ``"columns"``, the default, or ``"full"``)."""
+    if schur not in SCHUR_APPROXIMATIONS:
+        raise ValueError(f"schur = {schur!r} is not one of {tuple(SCHUR_APPROXIMATIONS)}")
     layout = system.layout
     counts = layout.velocity_count
     edges = np.cumsum((0, *counts))
     slices = [slice(int(edges[c]), int(edges[c + 1])) for c in range(3)]
     velocity = [_amg(system.A[part, part]) for part in slices]
-    inverse = _column_inverse(system)
-    lubrication = (system.B @ inverse @ system.B.T).tocsr()
     fluid = layout.fluid
     viscous = system.viscosity[fluid] / layout.volume[fluid]
     return Preconditioner(
         signature=_signature(system),
         velocity=velocity,
         velocity_slices=slices,
-        pressure=_amg(lubrication),
+        pressure=SCHUR_APPROXIMATIONS[schur](system),
         viscous=viscous,
     )
+
+
+def right_gmres(
+    A: sp.csr_matrix,
+    b: np.ndarray,
+    preconditioner,
+    *,
+    x0: np.ndarray | None = None,
+    rtol: float = 1e-9,
+    restart: int = 60,
+    maxiter: int = 500,
+) -> tuple[np.ndarray, int]:
+    """Right-preconditioned restarted GMRES (Gram-Schmidt twice, Givens rotations).
+
+    Minimises the true residual ``||b - A x||``; stops when it is below ``rtol ||b||``
+    or after ``maxiter`` iterations. ``preconditioner(r)`` approximates ``A^-1 r``.
+    Returns ``(x, iterations)``."""
+    n = b.size
+    x = np.zeros(n) if x0 is None else np.array(x0, dtype=float)
+    target = rtol * np.linalg.norm(b)
+    iterations = 0
+    while True:
+        r = b - A @ x
+        beta = np.linalg.norm(r)
+        if beta <= target or iterations >= maxiter:
+            return x, iterations
+        m = min(restart, n)
+        V = np.empty((m + 1, n))
+        H = np.zeros((m + 1, m))
+        cs, sn = np.zeros(m), np.zeros(m)
+        g = np.zeros(m + 1)
+        g[0] = beta
+        V[0] = r / beta
+        k = 0
+        while k < m and iterations < maxiter:
+            w = A @ preconditioner(V[k])
+            basis = V[: k + 1]
+            h = basis @ w  # classical Gram-Schmidt with one reorthogonalisation
+            w -= h @ basis
+            correction = basis @ w
+            w -= correction @ basis
+            H[: k + 1, k] = h + correction
+            H[k + 1, k] = np.linalg.norm(w)
+            breakdown = not H[k + 1, k] > 0
+            if not breakdown:
+                V[k + 1] = w / H[k + 1, k]
+            for i in range(k):
+                H[i, k], H[i + 1, k] = (
+                    cs[i] * H[i, k] + sn[i] * H[i + 1, k],
+                    -sn[i] * H[i, k] + cs[i] * H[i + 1, k],
+                )
+            radius = np.hypot(H[k, k], H[k + 1, k])
+            cs[k], sn[k] = (H[k, k] / radius, H[k + 1, k] / radius) if radius > 0 else (1.0, 0.0)
+            H[k, k], H[k + 1, k] = radius, 0.0
+            g[k], g[k + 1] = cs[k] * g[k], -sn[k] * g[k]
+            k += 1
+            iterations += 1
+            if abs(g[k]) <= target or breakdown:
+                break
+        y = np.linalg.solve(np.triu(H[:k, :k]), g[:k])
+        x += preconditioner(y @ V[:k])  # right preconditioning: x = x0 + M^-1 V y
 
 
 def solve(
@@ -162,14 +328,17 @@ def solve(
     maxiter: int = 500,
     initial: np.ndarray | None = None,
     preconditioner: Preconditioner | None = None,
+    schur: str = "columns",
 ):
     """Solve the saddle-point system; returns ``(u, p, report, preconditioner)``.
 
     ``u`` (n_u,) face velocities in m/s, ``p`` (n_p,) cell pressures in Pa. ``rtol``
     relative residual of the diagonally scaled system; ``initial`` a guess
     ``concatenate([u, p])`` (warm start); ``preconditioner`` one returned by an earlier
-    call, reused when the active set is the same. Raises :class:`FlowSolverError` when
-    the Krylov solve does not reach ``rtol`` in ``maxiter`` iterations.
+    call, reused when the active set is the same; ``schur`` the pressure Schur
+    approximation of a new preconditioner (``"columns"`` or ``"full"``). Raises
+    :class:`FlowSolverError` when the Krylov solve does not reach ``rtol`` in
+    ``maxiter`` iterations.
     """
     import time
 
@@ -197,25 +366,13 @@ def solve(
     else:
         reused = preconditioner is not None and preconditioner.signature == _signature(system)
         if not reused:
-            preconditioner = build_preconditioner(system)
+            preconditioner = build_preconditioner(system, schur)
         setup = time.perf_counter() - start
 
         def apply(r_scaled):
             return preconditioner.apply(B, r_scaled / scale) / scale
 
-        M = spla.LinearOperator(K_scaled.shape, matvec=apply)
-        residuals: list[float] = []
-        x, _info = pyamg.krylov.fgmres(
-            K_scaled,
-            rhs,
-            x0=x0,
-            tol=rtol,
-            restart=min(60, rhs.size),
-            maxiter=maxiter,
-            M=M,
-            residuals=residuals,
-        )
-        iterations = max(len(residuals) - 1, 0)
+        x, iterations = right_gmres(K_scaled, rhs, apply, x0=x0, rtol=rtol, maxiter=maxiter)
     solve_time = time.perf_counter() - start - setup
     norm = np.linalg.norm(rhs)
     residual = float(np.linalg.norm(rhs - K_scaled @ x) / norm) if norm > 0 else 0.0

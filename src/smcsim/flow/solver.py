@@ -164,7 +164,7 @@ class FlowSolver:
         self.picard_iterations = picard_iterations
         self.body_force = body_force
         self._preconditioner: Preconditioner | None = None
-        self._guess: tuple[tuple, np.ndarray] | None = None
+        self._previous: tuple[np.ndarray, ...] | None = None  # face and cell fields
 
     @property
     def cell_area(self) -> float:
@@ -192,9 +192,8 @@ class FlowSolver:
         reports: list[SolveReport] = []
         u = None
         guess = None
-        signature = (layout.u_index.tobytes(), layout.v_index.tobytes(), layout.w_index.tobytes())
-        if self._guess is not None and self._guess[0] == signature:
-            guess = self._guess[1]
+        if self._previous is not None and self._previous[0].shape == layout.u_index.shape:
+            guess = _gather(layout, self._previous)
         iterations = 0
         for iterations in range(1, self.picard_iterations + 1):  # noqa: B007
             eta = np.asarray(self.viscosity(temperature, shear_rate), dtype=float)
@@ -218,7 +217,7 @@ class FlowSolver:
                 break
             if not linear_friction:
                 slip = self._secant_slip(system, u)
-        self._guess = (signature, guess)
+        self._previous = _scatter(layout, u, p)
         force = system.upper_mold_force(u, p)
         return FlowSolution(layout, system, u, p, force, reports, np.array(eta), iterations)
 
@@ -326,6 +325,29 @@ class FlowSolver:
             moved = _pass_on_overflow(moved, layout, inflows)
         full = moved >= (1.0 - FILL_TOLERANCE) * layout.volume
         return moved, (owned | (full & (moved > 0))) & is_open
+
+
+def _scatter(layout: Layout, u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Face velocity fields (u, v, w faces) and the cell pressure field of a solution."""
+    fields = []
+    for index in (layout.u_index, layout.v_index, layout.w_index):
+        face = np.zeros(index.shape)
+        on = index >= 0
+        face[on] = u[index[on]]
+        fields.append(face)
+    pressure = np.zeros(layout.shape)
+    pressure[layout.fluid] = p
+    return (*fields, pressure)
+
+
+def _gather(layout: Layout, fields: tuple[np.ndarray, ...]) -> np.ndarray:
+    """Warm start for a new layout from the fields of the previous solution, face by face
+    (unknowns that are new start at 0): ``concatenate([u, p])``."""
+    u = np.zeros(layout.velocity_size)
+    for index, face in zip((layout.u_index, layout.v_index, layout.w_index), fields, strict=False):
+        on = index >= 0
+        u[index[on]] = face[on]
+    return np.concatenate([u, fields[3][layout.fluid]])
 
 
 def _transport(volume, fill, index, area, u, dt, axis):
