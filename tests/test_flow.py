@@ -125,13 +125,15 @@ def channel_solver(nx, nz, friction, viscosity=None, gap=5e-3, length=0.2):
 
     solver = FlowSolver(
         spacing=(dx, dy, dz), z_edges=np.arange(nz + 1) * dz, bounds=bounds,
-        viscosity=viscosity or NewtonianViscosity(viscosity=ETA), temperature=300.0,
-        friction=friction,
+        viscosity=viscosity or NewtonianViscosity(viscosity=ETA), friction=friction,
     )  # fmt: skip
     centres = (np.arange(nx) + 0.5) * dx
     volume = np.zeros((nx, 1, nz))
     volume[centres < 0.05] = dx * dy * dz
-    state = FlowState(time=0.0, stroke=0.0, smc_volume=volume, fluid=volume > 0, last_step=1.0)
+    state = FlowState(
+        time=0.0, stroke=0.0, smc_volume=volume, fluid=volume > 0,
+        temperature=np.full(volume.shape, 300.0), last_step=1.0,
+    )  # fmt: skip
     return solver, state
 
 
@@ -194,3 +196,71 @@ def test_shear_thinning_viscosity_is_iterated_to_convergence():
     fluid = solution.layout.fluid
     expected = paste(300.0, fields["shear_rate"][fluid])
     np.testing.assert_allclose(solution.viscosity[fluid], expected, rtol=1e-3)
+
+
+def slab_layout(nz, gap=5e-3, columns=3):
+    layout = channel_layout(columns, 1, nz, (2e-3, 2e-3, gap / nz), gap, columns)
+    volume = np.where(layout.fluid, layout.volume, 0.0)
+    return layout, volume
+
+
+def test_conduction_through_the_gap_matches_the_mean_temperature_series():
+    """A resting slab between molds at 145 C with perfect contact: the mean temperature
+    follows the series of eq. 4.26 (independent closed form); the implicit step is first
+    order in time and the error falls with dt."""
+    from smcsim.flow.energy import conduct
+    from smcsim.rheology.thermal import ThermalProperties, mean_temperature
+
+    properties = ThermalProperties(gap_conductance=np.inf)
+    layout, volume = slab_layout(40)
+    means = []
+    for dt in (0.1, 0.05, 0.025):
+        T = np.full(layout.shape, 298.15)
+        for _ in range(round(4.0 / dt)):
+            T = conduct(T, volume, layout, dt, properties, 418.15)
+        means.append(np.sum(T * volume) / volume.sum())
+    exact = mean_temperature(
+        4.0, mold_temperature=418.15, initial_temperature=298.15, thickness=5e-3,
+        properties=properties,
+    )  # fmt: skip
+    assert abs(means[2] - exact) < 0.005 * (418.15 - 298.15)
+    order = np.log2((means[0] - means[1]) / (means[1] - means[2]))
+    assert 0.8 < order < 1.2
+
+
+def test_conduction_conserves_energy_without_mold_contact():
+    """With a negligible gap conductance the in-plane and through-thickness conduction of
+    a hot spot conserves the energy (to rounding) and flattens the field."""
+    from smcsim.flow.energy import conduct
+    from smcsim.rheology.thermal import ThermalProperties
+
+    properties = ThermalProperties(gap_conductance=1e-12)
+    layout, volume = slab_layout(6, columns=5)
+    T = np.full(layout.shape, 300.0)
+    T[2, 0, 3] = 400.0
+    start = np.sum(T * volume)
+    for _ in range(50):
+        T = conduct(T, volume, layout, 0.5, properties, 418.15)
+    assert np.sum(T * volume) == pytest.approx(start, rel=1e-12)
+    assert T.max() - T.min() < 0.2 * 100.0
+
+
+def test_advected_temperature_is_conserved_and_bounded():
+    """Two stacks at 300 K and 350 K compressed together without conduction: the energy
+    (sum T V) moves with the SMC exactly, and the donor-cell transport keeps every cell's
+    temperature within [300, 350] K."""
+    solver, state = channel_solver(40, 5, friction_law("free_slip"))
+    centres = (np.arange(40) + 0.5) * 0.2 / 40
+    temperature = np.where(centres[:, None, None] < 0.025, 300.0, 350.0) * np.ones(
+        state.smc_volume.shape
+    )
+    state = FlowState(
+        time=0.0, stroke=0.0, smc_volume=state.smc_volume, fluid=state.fluid,
+        temperature=temperature, last_step=1.0,
+    )  # fmt: skip
+    start = np.sum(state.temperature * state.smc_volume)
+    _, _, _, final = compress(solver, state, 3e-3)
+    assert np.sum(final.temperature * final.smc_volume) == pytest.approx(start, rel=1e-12)
+    held = final.smc_volume > 0
+    assert final.temperature[held].min() >= 300.0 - 1e-9
+    assert final.temperature[held].max() <= 350.0 + 1e-9

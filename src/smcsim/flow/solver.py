@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from smcsim.flow.energy import conduct, viscous_heat
 from smcsim.flow.layout import Layout, column_cells, owner_cells
 from smcsim.flow.linear import Preconditioner, SolveReport, solve
 from smcsim.flow.stokes import StokesSystem, assemble
@@ -34,6 +35,7 @@ from smcsim.rheology.friction import (
     HydrodynamicFriction,
     NoSlip,
 )
+from smcsim.rheology.thermal import ThermalProperties
 
 __all__ = ["FILL_TOLERANCE", "FlowSolution", "FlowSolver", "FlowState"]
 
@@ -50,14 +52,16 @@ SLIP_REGULARISATION = 1e-4
 @dataclass(frozen=True)
 class FlowState:
     """State between steps: ``time`` s, ``stroke`` m (upper mold travel), ``smc_volume``
-    (nx, ny, nz) m^3 per cell, ``fluid`` (nx, ny, nz) bool, ``last_step`` the previous
-    step in s (sets the rate at which an overfilled cell is emptied), ``outflow_volume``
-    m^3 that left through open sides."""
+    (nx, ny, nz) m^3 per cell, ``fluid`` (nx, ny, nz) bool, ``temperature`` (nx, ny, nz)
+    K of the SMC in each cell, ``last_step`` the previous step in s (sets the rate at
+    which an overfilled cell is emptied), ``outflow_volume`` m^3 that left through open
+    sides."""
 
     time: float
     stroke: float
     smc_volume: np.ndarray
     fluid: np.ndarray
+    temperature: np.ndarray
     last_step: float
     outflow_volume: float = 0.0
 
@@ -119,8 +123,11 @@ class FlowSolver:
 
     ``spacing`` (dx, dy, dz) m and ``z_edges`` (nz + 1,) m of the grid; ``bounds(stroke)``
     returns the cavity bounds ``(z_lower, z_upper)`` (nx, ny) m at the column centres;
-    ``viscosity(temperature, shear_rate)`` Pa s (a :mod:`smcsim.rheology.paste` model);
-    ``temperature`` K, a scalar or (nx, ny, nz); ``friction`` the law on the mold
+    ``viscosity(temperature, shear_rate)`` Pa s (a :mod:`smcsim.rheology.paste` model)
+    at the SMC temperature of each cell; ``thermal`` the properties for heat conduction
+    and the gap conductance to the molds at ``mold_temperature`` K (None: the SMC keeps
+    the temperature it is carried with, adiabatic and without conduction),
+    ``viscous_heating`` adds ``eta gamma_dot^2``; ``friction`` the law on the mold
     surfaces, ``side_friction`` on the side walls; ``open_sides`` outlet sides of the
     grid; ``rtol``/``method`` of the linear solve; the Picard iterations (at most
     ``picard_iterations``) end once the viscosity at the new shear rates is within
@@ -135,8 +142,10 @@ class FlowSolver:
         z_edges: np.ndarray,
         bounds: Callable[[float], tuple[np.ndarray, np.ndarray]],
         viscosity: Callable[[np.ndarray, np.ndarray], np.ndarray],
-        temperature: float | np.ndarray,
         friction: FrictionLaw,
+        thermal: ThermalProperties | None = None,
+        mold_temperature: float = 418.15,
+        viscous_heating: bool = False,
         side_friction: FrictionLaw | None = None,
         open_sides: frozenset[str] = frozenset(),
         rtol: float = 1e-9,
@@ -149,7 +158,9 @@ class FlowSolver:
         self.z_edges = np.asarray(z_edges, dtype=float)
         self.bounds = bounds
         self.viscosity = viscosity
-        self.temperature = temperature
+        self.thermal = thermal
+        self.mold_temperature = float(mold_temperature)
+        self.viscous_heating = bool(viscous_heating)
         self.friction = friction
         self.side_friction = FreeSlip() if side_friction is None else side_friction
         if not _is_linear(self.side_friction):
@@ -188,7 +199,7 @@ class FlowSolver:
         if linear_friction:
             slip = np.full((nx, ny), _linear_slip(self.friction))
         side = _linear_slip(self.side_friction)
-        temperature = np.broadcast_to(self.temperature, layout.shape)
+        temperature = state.temperature
         reports: list[SolveReport] = []
         u = None
         guess = None
@@ -270,6 +281,7 @@ class FlowSolver:
         """Move SMC with the solved velocities for ``dt`` s, then the mold by ``speed dt``."""
         layout = solution.layout
         volume = state.smc_volume.copy()
+        energy = state.smc_volume * state.temperature  # K m^3 (rho c_p is constant)
         fill = np.divide(
             state.smc_volume, layout.volume, out=np.zeros(layout.shape), where=layout.volume > 0
         )
@@ -283,17 +295,31 @@ class FlowSolver:
                 (layout.w_index, np.full(layout.w_index.shape, self.cell_area)),
             )
         ):
-            gone, low, high = _transport(volume, fill, index, area, solution.u, dt, axis)
+            gone, low, high = _transport(
+                volume, energy, fill, state.temperature, index, area, solution.u, dt, axis
+            )
             lost += gone
             inflows.append((low, high))
+        if self.viscous_heating and self.thermal is not None:
+            energy += dt * viscous_heat(solution, self.thermal)
         stroke = state.stroke + speed * dt
-        volume, fluid = self._settled(volume, state.fluid, stroke, inflows)
+        volume, energy, fluid = self._settled(volume, energy, state.fluid, stroke, inflows)
+        temperature = np.divide(
+            energy, volume, out=np.full(volume.shape, self.mold_temperature), where=volume > 0
+        )
+        if self.thermal is not None:
+            z_lower, z_upper = self.bounds(stroke)
+            new_layout = Layout.build(self.spacing, self.z_edges, z_lower, z_upper, fluid)
+            temperature = conduct(
+                temperature, volume, new_layout, dt, self.thermal, self.mold_temperature
+            )
         return replace(
             state,
             time=state.time + dt,
             stroke=stroke,
             smc_volume=volume,
             fluid=fluid,
+            temperature=temperature,
             last_step=dt,
             outflow_volume=state.outflow_volume + lost,
         )
@@ -301,10 +327,16 @@ class FlowSolver:
     def settle(self, state: FlowState) -> FlowState:
         """``state`` with its SMC volume moved into the open cells of the cavity at its
         stroke and every full cell marked fluid (for an initial state from stacks)."""
-        volume, fluid = self._settled(state.smc_volume, state.fluid, state.stroke, None)
-        return replace(state, smc_volume=volume, fluid=fluid)
+        energy = state.smc_volume * state.temperature
+        volume, energy, fluid = self._settled(
+            state.smc_volume, energy, state.fluid, state.stroke, None
+        )
+        temperature = np.divide(
+            energy, volume, out=np.full(volume.shape, self.mold_temperature), where=volume > 0
+        )
+        return replace(state, smc_volume=volume, fluid=fluid, temperature=temperature)
 
-    def _settled(self, volume, fluid, stroke, inflows):
+    def _settled(self, volume, energy, fluid, stroke, inflows):
         """Hand the SMC volume of cells the mold has closed or merged to the open cell of
         their column, pass overflows on, and mark full cells fluid (fluid stays fluid)."""
         z_lower, z_upper = self.bounds(stroke)
@@ -316,15 +348,18 @@ class FlowSolver:
         if np.any(held & (first < 0)):
             raise ValueError("the mold closed a column that still holds SMC")
         ii, jj, kk = np.nonzero(owner >= 0)
+        target = (ii, jj, owner[ii, jj, kk])
         moved = np.zeros_like(volume)
-        np.add.at(moved, (ii, jj, owner[ii, jj, kk]), volume[ii, jj, kk])
+        np.add.at(moved, target, volume[ii, jj, kk])
+        heat = np.zeros_like(energy)
+        np.add.at(heat, target, energy[ii, jj, kk])
         owned = np.zeros(volume.shape, dtype=bool)
         np.logical_or.at(owned, (ii, jj, owner[ii, jj, kk]), fluid[ii, jj, kk])
         layout = Layout.build(self.spacing, self.z_edges, z_lower, z_upper, owned)
         if inflows is not None:
-            moved = _pass_on_overflow(moved, layout, inflows)
+            moved, heat = _pass_on_overflow(moved, heat, layout, inflows)
         full = moved >= (1.0 - FILL_TOLERANCE) * layout.volume
-        return moved, (owned | (full & (moved > 0))) & is_open
+        return moved, heat, (owned | (full & (moved > 0))) & is_open
 
 
 def _scatter(layout: Layout, u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -350,34 +385,38 @@ def _gather(layout: Layout, fields: tuple[np.ndarray, ...]) -> np.ndarray:
     return np.concatenate([u, fields[3][layout.fluid]])
 
 
-def _transport(volume, fill, index, area, u, dt, axis):
-    """Donor-cell SMC transport through the faces of one axis (in place); returns the
+def _transport(volume, energy, fill, temperature, index, area, u, dt, axis):
+    """Donor-cell SMC transport through the faces of one axis (in place, on ``volume``
+    m^3 and ``energy`` K m^3, the energy at the donor's temperature); returns the
     volume that left the grid through open sides (m^3) and the SMC volumes that entered
     each cell through its low and its high face (nx, ny, nz) m^3."""
     on = index >= 0
     flux = np.zeros(index.shape)
     flux[on] = u[index[on]] * area[on] * dt
     n = volume.shape[axis]
-    padded = np.pad(fill, [(1, 1) if a == axis else (0, 0) for a in range(3)])
+    width = [(1, 1) if a == axis else (0, 0) for a in range(3)]
     lo = [slice(None)] * 3
     hi = [slice(None)] * 3
     lo[axis] = slice(None, -1)
     hi[axis] = slice(1, None)
-    donor = np.where(flux > 0, padded[tuple(lo)], padded[tuple(hi)])
-    smc = flux * donor
-    out_low = [slice(None)] * 3
-    out_high = [slice(None)] * 3
-    out_low[axis] = slice(1, None)  # face i+1 is the high face of cell i
-    out_high[axis] = slice(None, -1)
-    volume -= smc[tuple(out_low)]
-    volume += smc[tuple(out_high)]
+    lo, hi = tuple(lo), tuple(hi)
+    forward = flux > 0
+    padded_fill = np.pad(fill, width)
+    padded_temperature = np.pad(temperature, width)
+    smc = flux * np.where(forward, padded_fill[lo], padded_fill[hi])
+    heat = smc * np.where(forward, padded_temperature[lo], padded_temperature[hi])
+    # face i + 1 is the high face of cell i, face i its low face
+    volume -= smc[hi]
+    volume += smc[lo]
+    energy -= heat[hi]
+    energy += heat[lo]
     first = [slice(None)] * 3
     last = [slice(None)] * 3
     first[axis] = 0
     last[axis] = n
     lost = float(np.sum(smc[tuple(last)]) - np.sum(smc[tuple(first)]))
-    inflow_low = np.clip(smc[tuple(out_high)], 0.0, None)  # entering cell i through face i
-    inflow_high = np.clip(-smc[tuple(out_low)], 0.0, None)  # entering through face i + 1
+    inflow_low = np.clip(smc[lo], 0.0, None)  # entering cell i through face i
+    inflow_high = np.clip(-smc[hi], 0.0, None)  # entering through face i + 1
     return lost, inflow_low, inflow_high
 
 
@@ -385,32 +424,35 @@ OVERFLOW_PASSES = 8
 """Passes of :func:`_pass_on_overflow` (an overflow moves at most this many cells)."""
 
 
-def _pass_on_overflow(volume: np.ndarray, layout: Layout, inflows) -> np.ndarray:
+def _pass_on_overflow(volume: np.ndarray, energy: np.ndarray, layout: Layout, inflows):
     """Move the SMC above the open volume of front cells (not fluid) on to their open,
     non-fluid neighbours, in the directions the SMC came in (weights: the inflow through
     each face, continued through the opposite face); later passes continue in the
     direction of the previous transfer. What finds no such neighbour stays (the next
-    solve demands it as extra outflow). Conservative: returns a new array (nx, ny, nz)."""
-    volume = volume.copy()
+    solve demands it as extra outflow). The energy moves with the volume at the giving
+    cell's temperature. Conservative: returns new arrays (nx, ny, nz)."""
+    volume, energy = volume.copy(), energy.copy()
     receiver = layout.is_open & ~layout.fluid
     weights = list(inflows)
     for _ in range(OVERFLOW_PASSES):
         excess = np.where(receiver, np.clip(volume - layout.volume, 0.0, None), 0.0)
         if not np.any(excess > 0):
             break
+        temperature = np.divide(energy, volume, out=np.zeros_like(volume), where=volume > 0)
         total = sum(low + high for low, high in weights)
         share = np.divide(excess, total, out=np.zeros_like(excess), where=total > 0)
         next_weights = []
         for axis, (low, high) in enumerate(weights):
-            forward = _shifted(share * low, axis, 1)  # continues through the high face
-            backward = _shifted(share * high, axis, -1)
-            forward = np.where(receiver, forward, 0.0)
-            backward = np.where(receiver, backward, 0.0)
-            given = _shifted(forward, axis, -1) + _shifted(backward, axis, 1)
-            volume += forward + backward - given
+            forward = np.where(receiver, _shifted(share * low, axis, 1), 0.0)
+            backward = np.where(receiver, _shifted(share * high, axis, -1), 0.0)
+            volume += forward + backward - _shifted(forward, axis, -1) - _shifted(backward, axis, 1)
+            heat_in = np.where(receiver, _shifted(share * low * temperature, axis, 1), 0.0)
+            heat_back = np.where(receiver, _shifted(share * high * temperature, axis, -1), 0.0)
+            energy += heat_in + heat_back
+            energy -= _shifted(heat_in, axis, -1) + _shifted(heat_back, axis, 1)
             next_weights.append((forward, backward))
         weights = next_weights
-    return volume
+    return volume, energy
 
 
 def _shifted(array: np.ndarray, axis: int, step: int) -> np.ndarray:

@@ -223,11 +223,15 @@ class ChargeConfig(_Frozen):
 
 
 class ThermalConfig(_Frozen):
-    """Thermal properties for the mean temperature (4.26); without them (the default) the
-    run is isothermal at the charge temperature."""
+    """Thermal properties: conductivity W/(m K), heat capacity J/(kg K), gap conductance
+    to the molds W/(m^2 K) (``inf``: perfect contact) and, for the 3D solver, viscous
+    heating. The 1D model uses them for the mean temperature (4.26); without them (the
+    default) a run is isothermal at the charge temperature."""
 
     conductivity: PositiveFloat = 0.5
     heat_capacity: PositiveFloat = 1530.0
+    gap_conductance: Annotated[float, Field(gt=0.0)] = 1000.0
+    viscous_heating: bool = False
 
 
 class MaterialConfig(_Frozen):

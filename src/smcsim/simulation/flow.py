@@ -8,9 +8,10 @@ in ``checkpoints/`` every ``run.checkpoint_interval`` steps; ``restart=True`` co
 from the newest checkpoint (the same results to within the solver tolerance: the
 preconditioner and the warm start are rebuilt).
 
-The SMC is treated as incompressible and isothermal here (each cell keeps the
-temperature of its stack); the equation of state and the energy equation are not yet
-coupled into the 3D solver.
+The SMC is treated as incompressible here (the equation of state is not yet coupled
+into the 3D solver). With ``[material.thermal]`` the SMC conducts heat and exchanges it
+with the molds through the gap conductance (optionally with viscous heating); without
+it, each bit of SMC keeps the temperature of its stack.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ from smcsim.io.plots import plot_fill_top_view, plot_press_history
 from smcsim.io.schema import CavityFlowCase
 from smcsim.io.writers import write_csv, write_json
 from smcsim.press import ControllerState, ForceController, Press, PressProfile
+from smcsim.rheology.thermal import ThermalProperties
 
 __all__ = ["FlowModel", "FlowRunError", "build_flow_model", "run_flow_case"]
 
@@ -87,7 +89,6 @@ class FlowModel:
     initial: FlowState
     press: Press
     initial_gap: float
-    temperature: np.ndarray
 
     def gap(self, stroke: float) -> float:
         return self.initial_gap - stroke
@@ -168,17 +169,28 @@ def build_flow_model(case: CavityFlowCase) -> FlowModel:
     def bounds(stroke: float):
         return column_bounds(mold, grid, stroke, where="cells")
 
+    thermal = None
+    if case.material.thermal is not None:
+        thermal = ThermalProperties(
+            density=case.material.density,
+            conductivity=case.material.thermal.conductivity,
+            heat_capacity=case.material.thermal.heat_capacity,
+            gap_conductance=case.material.thermal.gap_conductance,
+        )
     solver = FlowSolver(
         spacing=grid.spacing, z_edges=grid.face_coordinates(2), bounds=bounds,
-        viscosity=case.material.viscosity, temperature=temperature, friction=case.friction,
+        viscosity=case.material.viscosity, friction=case.friction, thermal=thermal,
+        mold_temperature=case.mold.temperature,
+        viscous_heating=case.material.thermal is not None
+        and case.material.thermal.viscous_heating,
         side_friction=case.side_friction, open_sides=mold.open_sides, rtol=case.run.rtol,
     )  # fmt: skip
     state = FlowState(
         time=0.0, stroke=0.0, smc_volume=volume, fluid=np.zeros(grid.shape, dtype=bool),
-        last_step=case.run.max_step,
+        temperature=temperature, last_step=case.run.max_step,
     )  # fmt: skip
     state = solver.settle(state)
-    return FlowModel(case, mold, grid, solver, state, press, initial_gap, temperature)
+    return FlowModel(case, mold, grid, solver, state, press, initial_gap)
 
 
 @dataclass
@@ -227,7 +239,7 @@ def _write_fields(model: FlowModel, solution: FlowSolution, state: FlowState, ou
         "velocity_m_s": fields["velocity"],
         "pressure_Pa": fields["pressure"],
         "density_kg_m3": np.where(fill > 0, density, 0.0),
-        "temperature_K": np.broadcast_to(model.temperature, layout.shape),
+        "temperature_K": np.where(state.smc_volume > 0, state.temperature, 0.0),
         "viscosity_Pa_s": fields["viscosity"],
         "shear_rate_1_s": fields["shear_rate"],
     }
@@ -262,6 +274,7 @@ def _checkpoint(
     arrays = {
         "smc_volume": state.smc_volume,
         "fluid": state.fluid,
+        "temperature": state.temperature,
         "history": np.array(rows, dtype=float).reshape(len(rows), -1),
     }
     save_checkpoint(folder / checkpoint_name(step), arrays, scalars, {"case": case.model_dump()})
@@ -278,7 +291,7 @@ def _restore(out: Path, model: FlowModel):
     s, a = checkpoint.scalars, checkpoint.arrays
     state = FlowState(
         time=s["time"], stroke=s["stroke"], smc_volume=a["smc_volume"],
-        fluid=a["fluid"].astype(bool), last_step=s["last_step"],
+        fluid=a["fluid"].astype(bool), temperature=a["temperature"], last_step=s["last_step"],
         outflow_volume=s["outflow_volume"],
     )  # fmt: skip
     press_state = ControllerState(
@@ -345,7 +358,7 @@ def run_flow_case(
         row = [
             state.time, gap, speed, solution.force, filled, smc,
             smc * case.material.density,
-            float(np.sum(model.temperature * state.smc_volume) / max(smc, 1e-300)),
+            float(np.sum(state.temperature * state.smc_volume) / max(smc, 1e-300)),
             int(layout.fluid.sum()), solution.picard_iterations, solution.krylov_iterations,
             *_sensor_pressures(model, solution),
         ]  # fmt: skip

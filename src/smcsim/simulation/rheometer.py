@@ -49,6 +49,7 @@ def build_rheometer_setup(case: RheometerCase) -> RheometerSetup:
             density=case.material.density,
             conductivity=case.material.thermal.conductivity,
             heat_capacity=case.material.thermal.heat_capacity,
+            gap_conductance=case.material.thermal.gap_conductance,
         )
     fibers = case.fibers
     return RheometerSetup(
