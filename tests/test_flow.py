@@ -264,3 +264,49 @@ def test_advected_temperature_is_conserved_and_bounded():
     held = final.smc_volume > 0
     assert final.temperature[held].min() >= 300.0 - 1e-9
     assert final.temperature[held].max() <= 350.0 + 1e-9
+
+
+def test_fiber_viscosity_tensor_gives_the_fiber_term_of_eq_4_49():
+    """Plug flow with the full viscosity tensor V (Shaqfeh-Fredrickson, f = 0.1, rp = 25,
+    planar isotropic A, IBOF): the force on the upper mold equals the plug-flow stress
+    contraction F = (sigma'_xx - sigma'_zz) X B with sigma' = V : D exactly, and eq. 4.49
+    with its fiber term eta2 A_xxxx within 0.1 % (the closed form keeps A_xxxx only)."""
+    from smcsim.flow.stokes import fiber_viscosity_matrix
+    from smcsim.orientation import closure
+    from smcsim.rheology.suspension import eta2, viscosity_tensor
+    from smcsim.rheometer.analytical import analytical_force
+
+    A = np.diag([0.5, 0.5, 0.0])
+    A4 = closure("ibof")(A)
+    V = viscosity_tensor(
+        A, A4, viscosity=ETA, volume_fraction=0.1, aspect_ratio=25.0,
+        suspension="shaqfeh_fredrickson",
+    )  # fmt: skip
+    spacing, gap, columns = (1.25e-3, 1.25e-3, 1.25e-3), 4.6e-3, 7
+    layout = channel_layout(12, 3, 5, spacing, gap, columns)
+    fiber = np.broadcast_to(fiber_viscosity_matrix(V, ETA), (*layout.shape, 6, 6))
+    system = assemble(layout, np.full(layout.shape, ETA), wall_speed=SPEED, fiber_viscosity=fiber)
+    u, p, _, _ = solve(system, method="direct")
+    force = system.upper_mold_force(u, p)
+    X, B = columns * spacing[0], 3 * spacing[1]
+    D = np.diag([SPEED / gap, 0.0, -SPEED / gap])
+    stress = np.einsum("ijkl,kl->ij", V, D)
+    assert force == pytest.approx((stress[0, 0] - stress[2, 2]) * X * B, rel=1e-9)
+    closed_form = analytical_force(
+        gap, width=B, initial_gap=gap, initial_length=X, closing_speed=SPEED, viscosity=ETA,
+        eta2=eta2("shaqfeh_fredrickson", 0.1, 25.0, ETA), A_xxxx=A4[0, 0, 0, 0],
+    )  # fmt: skip
+    assert force == pytest.approx(closed_form, rel=1e-3)
+    assert force > 1.5 * 4 * ETA * SPEED * X * B / gap  # the fibers stiffen the charge
+    assert system.dissipation(u) == pytest.approx(force * SPEED, rel=1e-9)
+
+
+def test_indefinite_viscosity_tensor_is_rejected():
+    from smcsim.flow.stokes import fiber_viscosity_matrix
+
+    identity = 0.5 * (
+        np.einsum("ik,jl->ijkl", np.eye(3), np.eye(3))
+        + np.einsum("il,jk->ijkl", np.eye(3), np.eye(3))
+    )
+    with pytest.raises(ValueError, match="positive definite on deviatoric"):
+        fiber_viscosity_matrix(2 * 0.2 * ETA * identity, ETA)

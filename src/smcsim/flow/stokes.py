@@ -38,8 +38,34 @@ import numpy as np
 import scipy.sparse as sp
 
 from smcsim.flow.layout import Layout
+from smcsim.tensors import to_mandel4
 
-__all__ = ["StokesSystem", "assemble"]
+__all__ = ["StokesSystem", "assemble", "fiber_viscosity_matrix"]
+
+_DEVIATORIC = np.eye(6) - np.outer([1, 1, 1, 0, 0, 0], [1, 1, 1, 0, 0, 0]) / 3.0
+
+
+def fiber_viscosity_matrix(V: np.ndarray, viscosity: np.ndarray) -> np.ndarray:
+    """Mandel matrix (..., 6, 6) Pa s of ``V - 2 eta P_dev`` for :func:`assemble`.
+
+    ``V`` (..., 3, 3, 3, 3) Pa s from :func:`smcsim.rheology.viscosity_tensor` (which acts
+    on ``D'``), ``viscosity`` eta (...) Pa s the paste part that the staggered stencil
+    carries. ``P_dev`` is the deviatoric projector, so the result is zero on volumetric
+    strain rates. The fiber part may be slightly indefinite (closure approximations give
+    small negative eigenvalues, e.g. -6e-4 of 2 eta for planar isotropic IBOF at f = 0.1),
+    but the total on deviators must stay positive: an eigenvalue of the fiber part below
+    ``-eta`` (half the paste part the staggered stencil adds) raises ``ValueError``."""
+    M = to_mandel4(np.asarray(V, dtype=float))
+    M = _DEVIATORIC @ M @ _DEVIATORIC
+    eta = np.asarray(viscosity, dtype=float)[..., None, None]
+    fiber = M - 2.0 * eta * _DEVIATORIC
+    eigenvalues = np.linalg.eigvalsh(0.5 * (fiber + np.swapaxes(fiber, -1, -2)))
+    if np.any(eigenvalues < -eta[..., 0]):
+        raise ValueError(
+            "V must be positive definite on deviatoric strain rates: its fiber part has "
+            f"the eigenvalue {float(eigenvalues.min()):.6g} Pa s, below -eta"
+        )
+    return fiber
 
 
 @dataclass
@@ -73,6 +99,17 @@ class StokesSystem:
     columns: np.ndarray
     viscosity: np.ndarray
     wall_speed: float
+    collocated: tuple | None = None
+
+    def cell_strain(self, u: np.ndarray) -> np.ndarray:
+        """Cell-centred strain rate per fluid cell in Mandel form (n_p, 6) 1/s:
+        (D_xx, D_yy, D_zz, sqrt2 D_yz, sqrt2 D_xz, sqrt2 D_xy)."""
+        if self.collocated is None:
+            Ec, lift = _cell_strain_operator(self.E, self.lift, self.kind, self.cells,
+                                             self.layout.pressure_size)  # fmt: skip
+        else:
+            Ec, lift = self.collocated[:2]
+        return (Ec @ u + lift).reshape(-1, 6)
 
     def strain_rates(self, u: np.ndarray) -> np.ndarray:
         """Rows of ``E u + lift``: strain rates (normal) and engineering shear rates, 1/s."""
@@ -93,7 +130,12 @@ class StokesSystem:
 
     def dissipation(self, u: np.ndarray) -> float:
         """Dissipation rate ``Phi`` in W (viscous plus wall friction)."""
-        return float(np.sum(self.weights * self.strain_rates(u) ** 2))
+        total = float(np.sum(self.weights * self.strain_rates(u) ** 2))
+        if self.collocated is not None:
+            Ec, lift, block, _ = self.collocated
+            e = Ec @ u + lift
+            total += float(e @ (block @ e))
+        return total
 
     def upper_mold_force(self, u: np.ndarray, p: np.ndarray) -> float:
         """Force of the SMC on the upper mold in N (positive: pushing it open),
@@ -109,7 +151,11 @@ class StokesSystem:
         rates = self.strain_rates(u)
         dzz = rates[self._zz_rows][cell]
         eta = self.viscosity[ii, jj, kk]
-        return float(np.sum((p[cell] - 2.0 * eta * dzz) * dx * dy))
+        normal = 2.0 * eta * dzz
+        if self.collocated is not None:
+            matrices = self.collocated[3]
+            normal = normal + np.einsum("cj,cj->c", matrices[cell, 2], self.cell_strain(u)[cell])
+        return float(np.sum((p[cell] - normal) * dx * dy))
 
     @property
     def _zz_rows(self) -> np.ndarray:
@@ -181,6 +227,7 @@ def assemble(
     slip_side: float = 0.0,
     body_force: np.ndarray | None = None,
     outflow: np.ndarray | None = None,
+    fiber_viscosity: np.ndarray | None = None,
 ) -> StokesSystem:
     """Assemble the creeping-flow system for one stroke.
 
@@ -189,7 +236,13 @@ def assemble(
     coefficients ``lambda`` in N s/m^3 of the upper/lower mold per column, (nx, ny) or a
     scalar (0: free slip, ``inf``: no slip); ``slip_side`` the same for the side walls;
     ``body_force`` (nx, ny, nz, 3) N/m^3 (bundle forces later); ``outflow`` (nx, ny, nz)
-    m^3/s extra outflow demanded of each fluid cell (compaction, overfilled cells).
+    m^3/s extra outflow demanded of each fluid cell (compaction, overfilled cells);
+    ``fiber_viscosity`` (nx, ny, nz, 6, 6) Pa s: the Mandel matrix of the fiber part
+    ``V - 2 eta P_dev`` of the viscosity tensor per cell (:func:`fiber_viscosity_matrix`),
+    so that ``sigma' = V : D'``. It acts on the
+    cell-centred strain rate (normal rates of the cell, shear rates averaged over the
+    cell's edges, wall edges included), while the isotropic paste part keeps the staggered
+    stencil, which keeps the operator free of checkerboard modes.
     """
     dx, dy, _dz = layout.spacing
     nx, ny, _nz = layout.shape
@@ -264,13 +317,23 @@ def assemble(
     if outflow is not None:
         g[cell] += np.asarray(outflow, dtype=float)[ii, jj, kk]
     f = -(E.T @ (weights * lift))
+    collocated = None
+    if fiber_viscosity is not None:
+        collocated = _cell_strain_operator(E, lift, kind, cells, n_p)
+        Ec, lift_c = collocated
+        matrices = np.asarray(fiber_viscosity, dtype=float)[ii, jj, kk] * v_cell[:, None, None]
+        block = sp.block_diag(list(matrices), format="csr")
+        A = (A + Ec.T @ block @ Ec).tocsr()
+        f -= Ec.T @ (block @ lift_c)
+        in_plane_diagonal = A.diagonal() - vertical.diagonal()
+        collocated = (Ec, lift_c, block, matrices / v_cell[:, None, None])
     if body_force is not None:
         f += _face_forces(layout, np.asarray(body_force, dtype=float))
     columns = _column_ids(layout)
     return StokesSystem(
         layout=layout, A=A, B=B, f=f, g=g, E=E, lift=lift, weights=weights, kind=kind,
         cells=cells, vertical=vertical, in_plane_diagonal=in_plane_diagonal, columns=columns,
-        viscosity=eta, wall_speed=float(wall_speed),
+        viscosity=eta, wall_speed=float(wall_speed), collocated=collocated,
     )  # fmt: skip
 
 
@@ -426,6 +489,24 @@ def _in_plane_shear_rows(rows, layout, eta, height):
         [(u_hi, 1.0 / dy), (u_lo, -1.0 / dy), (v_hi, 1.0 / dx), (v_lo, -1.0 / dx)],
         eta_edge * dx * dy * h_edge, 0, cells,
     )  # fmt: skip
+
+
+def _cell_strain_operator(E, lift, kind, cells, n_p):
+    """Operator (6 n_p, n_u) and lift (6 n_p,) of the cell-centred Mandel strain rate,
+    rows interleaved per cell: the cell's normal rows, then each shear component as the
+    mean of its edge rows around the cell (engineering shear / sqrt2 = sqrt2 D_ij)."""
+    blocks = [E[0:n_p], E[n_p : 2 * n_p], E[2 * n_p : 3 * n_p]]
+    lifts = [lift[0:n_p], lift[n_p : 2 * n_p], lift[2 * n_p : 3 * n_p]]
+    for component in (2, 1, 0):  # yz, xz, xy
+        mine = np.flatnonzero(kind == component)
+        incidence = cells[:, mine]
+        count = np.asarray(incidence.sum(axis=1)).ravel()
+        scale = sp.diags(np.divide(1.0, count, out=np.zeros(n_p), where=count > 0) / np.sqrt(2))
+        blocks.append(scale @ incidence @ E[mine])
+        lifts.append(scale @ (incidence @ lift[mine]))
+    stacked = sp.vstack(blocks, format="csr")  # component-major
+    order = (np.arange(6)[None, :] * n_p + np.arange(n_p)[:, None]).ravel()
+    return stacked[order], np.concatenate(lifts)[order]
 
 
 def _face_forces(layout: Layout, body_force: np.ndarray) -> np.ndarray:
