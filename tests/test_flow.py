@@ -131,7 +131,7 @@ def channel_solver(nx, nz, friction, viscosity=None, gap=5e-3, length=0.2):
     volume = np.zeros((nx, 1, nz))
     volume[centres < 0.05] = dx * dy * dz
     state = FlowState(
-        time=0.0, stroke=0.0, smc_volume=volume, fluid=volume > 0,
+        time=0.0, stroke=0.0, smc_volume=volume, mass=1900.0 * volume, fluid=volume > 0,
         temperature=np.full(volume.shape, 300.0), last_step=1.0,
     )  # fmt: skip
     return solver, state
@@ -255,12 +255,12 @@ def test_advected_temperature_is_conserved_and_bounded():
         state.smc_volume.shape
     )
     state = FlowState(
-        time=0.0, stroke=0.0, smc_volume=state.smc_volume, fluid=state.fluid,
+        time=0.0, stroke=0.0, smc_volume=state.smc_volume, mass=state.mass, fluid=state.fluid,
         temperature=temperature, last_step=1.0,
     )  # fmt: skip
-    start = np.sum(state.temperature * state.smc_volume)
+    start = np.sum(state.temperature * state.mass)
     _, _, _, final = compress(solver, state, 3e-3)
-    assert np.sum(final.temperature * final.smc_volume) == pytest.approx(start, rel=1e-12)
+    assert np.sum(final.temperature * final.mass) == pytest.approx(start, rel=1e-12)
     held = final.smc_volume > 0
     assert final.temperature[held].min() >= 300.0 - 1e-9
     assert final.temperature[held].max() <= 350.0 + 1e-9

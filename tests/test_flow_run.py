@@ -21,9 +21,10 @@ def test_flow_cases_are_built_in():
 
 
 def test_linear_compression_3d_case_matches_eq_4_49(tmp_path):
-    """The built-in case at its default grid (2.5 x 50 x 0.5 mm): force within 5 % of
-    eq. 4.49 (no inertia) from 5 mm to 1.5 mm, SMC volume conserved to rounding, and the
-    VTU files open with meshio with the expected cells and fields."""
+    """The built-in case at its default grid (2.5 x 50 x 0.5 mm, K0 = 190 MPa): force
+    within 5 % of eq. 4.49 (no inertia) from 5 mm to 1.5 mm, SMC mass conserved to
+    rounding, the volume compacted by no more than p_max / K0, and the VTU files open
+    with meshio with the expected cells and fields."""
     case = load_case("linear_compression_3d")
     result = run_flow_case(case, tmp_path)
     gap = result.column("gap_m")
@@ -32,8 +33,11 @@ def test_linear_compression_3d_case_matches_eq_4_49(tmp_path):
     analytical = 4 * 1.0e5 * 1.667e-3 * X * 0.05 / gap
     assert gap[-1] == pytest.approx(0.0015)
     assert np.abs(force / analytical - 1).max() < 0.05
+    mass = result.column("smc_mass_kg")
+    assert np.abs(mass / mass[0] - 1).max() < 1e-12
     volume = result.column("smc_volume_m3")
-    assert np.abs(volume / volume[0] - 1).max() < 1e-12
+    pressure = 2 * 1.0e5 * 1.667e-3 / 0.0015  # plug-flow pressure at the end
+    assert 0 < 1 - volume[-1] / volume[0] < 1.5 * pressure / 1.9e8
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["fill_time_s"] is None and summary["error"] is None
     pvd = (tmp_path / "fields.pvd").read_text()
@@ -75,8 +79,8 @@ def test_square_stack_spreads_symmetrically(tmp_path):
     middle = 0.04
     for axis in (0, 1):
         assert abs((full[:, axis].max() - middle) - (middle - full[:, axis].min())) <= dx
-    volume = result.column("smc_volume_m3")
-    assert volume[-1] == pytest.approx(volume[0], rel=1e-12)
+    mass = result.column("smc_mass_kg")
+    assert mass[-1] == pytest.approx(mass[0], rel=1e-12)
 
 
 def test_restart_reproduces_the_uninterrupted_run(tmp_path):

@@ -4,14 +4,17 @@
 block upper-triangular preconditioner
 
     P = [A~  B^T]      A~^-1: one smoothed-aggregation AMG V-cycle per velocity component
-        [0   -S~]      S~^-1 = AMG(B Cz^-1 B^T)^-1 + diag(eta / V)
+        [0   -S~]      S~^-1 = R^T (R (B Cz^-1 B^T + C) R^T)^-1 R + diag(1 / (V / eta + C))
 
-where ``Cz`` holds the exact inverses of the vertical-column blocks of the
-through-thickness part of ``A`` plus the wall terms plus 1 % of the in-plane diagonal (a
+where ``Cz`` holds the vertical-column (tridiagonal) blocks of the through-thickness
+part of ``A`` plus the wall terms plus 1 % of the in-plane diagonal, ``R`` sums the cells
+of each grid column and ``C`` is the pressure block of a compressible SMC (a
 Cahouet-Chabard-like Schur approximation: the first term is the thin-gap lubrication
-response of the pressure, the second the ordinary viscous one). AMG strength threshold
-0, symmetric Gauss-Seidel smoothing. ``"direct"``: sparse LU of the scaled system, for
-small grids and as the reference in tests.
+(Reynolds-like) response of the column pressures, the second the local viscous and
+compressible one; see :func:`_column_schur`). ``schur="full"`` uses AMG on the whole
+``B Cz^-1 B^T + C`` instead (the prototype's choice; the reference in the benchmark).
+AMG strength threshold 0, symmetric Gauss-Seidel smoothing. ``"direct"``: sparse LU of
+the scaled system, for small grids and as the reference in tests.
 
 The hierarchies can be reused while the active set is unchanged (``Preconditioner``
 objects are passed back in).
@@ -186,7 +189,8 @@ def _full_schur(system: StokesSystem):
     cols = np.concatenate([cols[keep], w_unknowns])
     values = np.concatenate([inverse[keep], 1.0 / w_diagonal])
     Cinv = sp.csr_matrix((values, (rows, cols)), shape=(n_u, n_u))
-    return _amg((system.B @ Cinv @ system.B.T).tocsr())
+    S = system.B @ Cinv @ system.B.T + sp.diags(_compressibility(system))
+    return _amg(S.tocsr())
 
 
 def _column_schur(system: StokesSystem):
@@ -230,9 +234,17 @@ def _column_schur(system: StokesSystem):
     rows = np.concatenate([a_index[keep], RBT.col[w_row]])
     cols = np.concatenate([c_index[keep], RBT.col[w_row]])
     S2 = sp.csc_matrix((values, (rows, cols)), shape=(used.size, used.size))
+    S2 = S2 + sp.diags(R @ _compressibility(system))
     inner = spla.splu(S2).solve if used.size < 200_000 else _amg(S2.tocsr())
     RT = R.T.tocsr()
     return lambda r: RT @ inner(R @ r)
+
+
+def _compressibility(system: StokesSystem) -> np.ndarray:
+    """The pressure block ``C`` (n_p,) m^3/Pa (zeros when incompressible)."""
+    if system.compressibility is None:
+        return np.zeros(system.B.shape[0])
+    return system.compressibility
 
 
 SCHUR_APPROXIMATIONS = {"columns": _column_schur, "full": _full_schur}
@@ -249,7 +261,7 @@ def build_preconditioner(system: StokesSystem, schur: str = "columns") -> Precon
     slices = [slice(int(edges[c]), int(edges[c + 1])) for c in range(3)]
     velocity = [_amg(system.A[part, part]) for part in slices]
     fluid = layout.fluid
-    viscous = system.viscosity[fluid] / layout.volume[fluid]
+    viscous = 1.0 / (layout.volume[fluid] / system.viscosity[fluid] + _compressibility(system))
     return Preconditioner(
         signature=_signature(system),
         velocity=velocity,
@@ -346,7 +358,8 @@ def solve(
         raise ValueError(f"method = {method!r} is not one of {METHODS}")
     A, B = system.A, system.B
     n_u, _n_p = A.shape[0], B.shape[0]
-    K = sp.bmat([[A, B.T], [B, None]], format="csr")
+    C = None if system.compressibility is None else sp.diags(-system.compressibility)
+    K = sp.bmat([[A, B.T], [B, C]], format="csr")
     fluid = system.layout.fluid
     pressure_scale = np.sqrt(system.viscosity[fluid] / system.layout.volume[fluid])
     scale = np.concatenate([1.0 / np.sqrt(np.maximum(A.diagonal(), 1e-300)), pressure_scale])

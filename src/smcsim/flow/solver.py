@@ -29,6 +29,7 @@ from smcsim.flow.energy import conduct, viscous_heat
 from smcsim.flow.layout import Layout, column_cells, owner_cells
 from smcsim.flow.linear import Preconditioner, SolveReport, solve
 from smcsim.flow.stokes import StokesSystem, assemble
+from smcsim.rheology.eos import LinearEOS, TabulatedEOS
 from smcsim.rheology.friction import (
     FreeSlip,
     FrictionLaw,
@@ -51,19 +52,27 @@ SLIP_REGULARISATION = 1e-4
 
 @dataclass(frozen=True)
 class FlowState:
-    """State between steps: ``time`` s, ``stroke`` m (upper mold travel), ``smc_volume``
-    (nx, ny, nz) m^3 per cell, ``fluid`` (nx, ny, nz) bool, ``temperature`` (nx, ny, nz)
-    K of the SMC in each cell, ``last_step`` the previous step in s (sets the rate at
-    which an overfilled cell is emptied), ``outflow_volume`` m^3 that left through open
-    sides."""
+    """State between steps: ``time`` s, ``stroke`` m (upper mold travel), per cell
+    (nx, ny, nz) the SMC volume ``smc_volume`` m^3 and ``mass`` kg, ``fluid`` bool and
+    ``temperature`` K; ``last_step`` the previous step in s (sets the rate at which an
+    overfilled cell is emptied), ``outflow_volume`` m^3 and ``outflow_mass`` kg that left
+    through open sides."""
 
     time: float
     stroke: float
     smc_volume: np.ndarray
+    mass: np.ndarray
     fluid: np.ndarray
     temperature: np.ndarray
     last_step: float
     outflow_volume: float = 0.0
+    outflow_mass: float = 0.0
+
+    def density(self) -> np.ndarray:
+        """Density of the SMC in each cell (nx, ny, nz) kg/m^3 (0 where there is none)."""
+        return np.divide(
+            self.mass, self.smc_volume, out=np.zeros(self.mass.shape), where=self.smc_volume > 0
+        )
 
 
 @dataclass
@@ -127,12 +136,14 @@ class FlowSolver:
     at the SMC temperature of each cell; ``thermal`` the properties for heat conduction
     and the gap conductance to the molds at ``mold_temperature`` K (None: the SMC keeps
     the temperature it is carried with, adiabatic and without conduction),
-    ``viscous_heating`` adds ``eta gamma_dot^2``; ``friction`` the law on the mold
-    surfaces, ``side_friction`` on the side walls; ``open_sides`` outlet sides of the
-    grid; ``rtol``/``method`` of the linear solve; the Picard iterations (at most
-    ``picard_iterations``) end once the viscosity at the new shear rates is within
-    ``10 picard_tolerance`` of the one used and, for a nonlinear friction law, the
-    velocities changed by less than ``picard_tolerance`` (relative to their maximum).
+    ``viscous_heating`` adds ``eta gamma_dot^2``; ``eos`` the equation of state of a
+    compressible SMC with the stress-free ``reference_density`` kg/m^3 (None:
+    incompressible); ``friction`` the law on the mold surfaces, ``side_friction`` on the
+    side walls; ``open_sides`` outlet sides of the grid; ``rtol``/``method`` of the linear
+    solve; the Picard iterations (at most ``picard_iterations``) end once the viscosity
+    at the new shear rates is within ``10 picard_tolerance`` of the one used and, for a
+    nonlinear friction law, the velocities changed by less than ``picard_tolerance``
+    (relative to their maximum).
     """
 
     def __init__(
@@ -146,6 +157,8 @@ class FlowSolver:
         thermal: ThermalProperties | None = None,
         mold_temperature: float = 418.15,
         viscous_heating: bool = False,
+        eos: LinearEOS | TabulatedEOS | None = None,
+        reference_density: float = 1900.0,
         side_friction: FrictionLaw | None = None,
         open_sides: frozenset[str] = frozenset(),
         rtol: float = 1e-9,
@@ -161,6 +174,8 @@ class FlowSolver:
         self.thermal = thermal
         self.mold_temperature = float(mold_temperature)
         self.viscous_heating = bool(viscous_heating)
+        self.eos = eos
+        self.reference_density = float(reference_density)
         self.friction = friction
         self.side_friction = FreeSlip() if side_friction is None else side_friction
         if not _is_linear(self.side_friction):
@@ -187,12 +202,22 @@ class FlowSolver:
             self.spacing, self.z_edges, z_lower, z_upper, state.fluid, self.open_sides
         )
 
-    def solve(self, state: FlowState, speed: float) -> FlowSolution:
-        """Momentum solve at ``state`` with the upper mold closing at ``speed`` m/s."""
+    def solve(self, state: FlowState, speed: float, dt: float | None = None) -> FlowSolution:
+        """Momentum solve at ``state`` with the upper mold closing at ``speed`` m/s.
+
+        ``dt`` s is the step the solution will be advanced with; a compressible SMC needs
+        it (backward Euler of the equation of state: ``B u - (V / (K dt)) q = ...``), an
+        incompressible one ignores it."""
         layout = self.layout(state)
         nx, ny, _ = layout.shape
-        excess = np.where(layout.fluid, state.smc_volume - layout.volume, 0.0)
-        outflow = excess / state.last_step
+        compressibility = eos_pressure = outflow = None
+        if self.eos is None:
+            excess = np.where(layout.fluid, state.smc_volume - layout.volume, 0.0)
+            outflow = excess / state.last_step
+        else:
+            if dt is None or not dt > 0:
+                raise ValueError("a compressible solve needs the step dt > 0 s")
+            compressibility, eos_pressure = self._compressibility(state, layout, dt)
         shear_rate = np.zeros(layout.shape)
         slip = np.zeros((nx, ny))
         linear_friction = isinstance(self.friction, (HydrodynamicFriction, FreeSlip, NoSlip))
@@ -212,6 +237,7 @@ class FlowSolver:
             system = assemble(
                 layout, eta, wall_speed=speed, slip_top=slip, slip_bottom=slip,
                 slip_side=side, body_force=self.body_force, outflow=outflow,
+                compressibility=compressibility, eos_pressure=eos_pressure,
             )  # fmt: skip
             u_new, p, report, self._preconditioner = solve(
                 system, method=self.method, rtol=self.rtol, initial=guess,
@@ -231,6 +257,20 @@ class FlowSolver:
         self._previous = _scatter(layout, u, p)
         force = system.upper_mold_force(u, p)
         return FlowSolution(layout, system, u, p, force, reports, np.array(eta), iterations)
+
+    def _compressibility(self, state: FlowState, layout: Layout, dt: float):
+        """``V / (K_t dt)`` (m^3/Pa) and the pressure ``p(rho)`` (Pa) of the fluid cells
+        (nx, ny, nz), with ``rho = mass / V`` and the tangent bulk modulus ``K_t`` (at
+        least 1 Pa) of the equation of state."""
+        volume = layout.volume
+        density = np.divide(
+            state.mass, volume, out=np.full(volume.shape, self.reference_density),
+            where=layout.fluid & (volume > 0),
+        )  # fmt: skip
+        strain = np.log(self.reference_density / density)
+        stiffness = np.maximum(self.eos.stiffness(strain), 1.0)
+        compressibility = np.where(layout.fluid, volume / (stiffness * dt), 0.0)
+        return compressibility, np.where(layout.fluid, self.eos.pressure(strain), 0.0)
 
     def _shear_thinning(self, temperature, shear_rate, eta) -> bool:
         """Whether the viscosity at the new shear rates differs from the one just used by
@@ -281,12 +321,15 @@ class FlowSolver:
         """Move SMC with the solved velocities for ``dt`` s, then the mold by ``speed dt``."""
         layout = solution.layout
         volume = state.smc_volume.copy()
-        energy = state.smc_volume * state.temperature  # K m^3 (rho c_p is constant)
+        extras = np.stack([state.mass, state.mass * state.temperature])  # kg, K kg
+        specific = np.divide(
+            extras, volume, out=np.zeros(extras.shape), where=volume > 0
+        )  # per m^3 of SMC: density, density * temperature
         fill = np.divide(
             state.smc_volume, layout.volume, out=np.zeros(layout.shape), where=layout.volume > 0
         )
         fill = np.where(layout.fluid, 1.0, np.clip(fill, 0.0, 1.0))
-        lost = 0.0
+        lost = np.zeros(3)
         inflows = []
         for axis, (index, area) in enumerate(
             (
@@ -296,49 +339,58 @@ class FlowSolver:
             )
         ):
             gone, low, high = _transport(
-                volume, energy, fill, state.temperature, index, area, solution.u, dt, axis
+                volume, extras, fill, specific, index, area, solution.u, dt, axis
             )
             lost += gone
             inflows.append((low, high))
         if self.viscous_heating and self.thermal is not None:
-            energy += dt * viscous_heat(solution, self.thermal)
+            extras[1] += dt * self.reference_density * viscous_heat(solution, self.thermal)
         stroke = state.stroke + speed * dt
-        volume, energy, fluid = self._settled(volume, energy, state.fluid, stroke, inflows)
+        volume, extras, fluid = self._settled(volume, extras, state.fluid, stroke, inflows)
+        mass, heat = extras
         temperature = np.divide(
-            energy, volume, out=np.full(volume.shape, self.mold_temperature), where=volume > 0
+            heat, mass, out=np.full(mass.shape, self.mold_temperature), where=mass > 0
         )
         if self.thermal is not None:
             z_lower, z_upper = self.bounds(stroke)
             new_layout = Layout.build(self.spacing, self.z_edges, z_lower, z_upper, fluid)
             temperature = conduct(
-                temperature, volume, new_layout, dt, self.thermal, self.mold_temperature
-            )
+                temperature, mass / self.reference_density, new_layout, dt, self.thermal,
+                self.mold_temperature,
+            )  # fmt: skip
         return replace(
             state,
             time=state.time + dt,
             stroke=stroke,
             smc_volume=volume,
+            mass=mass,
             fluid=fluid,
             temperature=temperature,
             last_step=dt,
-            outflow_volume=state.outflow_volume + lost,
+            outflow_volume=state.outflow_volume + lost[0],
+            outflow_mass=state.outflow_mass + lost[1],
         )
 
     def settle(self, state: FlowState) -> FlowState:
-        """``state`` with its SMC volume moved into the open cells of the cavity at its
-        stroke and every full cell marked fluid (for an initial state from stacks)."""
-        energy = state.smc_volume * state.temperature
-        volume, energy, fluid = self._settled(
-            state.smc_volume, energy, state.fluid, state.stroke, None
+        """``state`` with its SMC moved into the open cells of the cavity at its stroke and
+        every full cell marked fluid (for an initial state from stacks)."""
+        extras = np.stack([state.mass, state.mass * state.temperature])
+        volume, extras, fluid = self._settled(
+            state.smc_volume, extras, state.fluid, state.stroke, None
         )
         temperature = np.divide(
-            energy, volume, out=np.full(volume.shape, self.mold_temperature), where=volume > 0
+            extras[1], extras[0], out=np.full(volume.shape, self.mold_temperature),
+            where=extras[0] > 0,
+        )  # fmt: skip
+        return replace(
+            state, smc_volume=volume, mass=extras[0], fluid=fluid, temperature=temperature
         )
-        return replace(state, smc_volume=volume, fluid=fluid, temperature=temperature)
 
-    def _settled(self, volume, energy, fluid, stroke, inflows):
-        """Hand the SMC volume of cells the mold has closed or merged to the open cell of
-        their column, pass overflows on, and mark full cells fluid (fluid stays fluid)."""
+    def _settled(self, volume, extras, fluid, stroke, inflows):
+        """Hand the SMC of cells the mold has closed or merged to the open cell of their
+        column, pass overflows on, and mark full cells fluid (fluid stays fluid). A
+        compressible SMC fills its fluid cells whatever its density: their SMC volume is
+        set to the open volume (the mass is what is conserved)."""
         z_lower, z_upper = self.bounds(stroke)
         is_open, _, _, first, last = column_cells(
             self.z_edges, z_lower, z_upper, 1e-3 * self.spacing[2]
@@ -351,15 +403,19 @@ class FlowSolver:
         target = (ii, jj, owner[ii, jj, kk])
         moved = np.zeros_like(volume)
         np.add.at(moved, target, volume[ii, jj, kk])
-        heat = np.zeros_like(energy)
-        np.add.at(heat, target, energy[ii, jj, kk])
+        carried = np.zeros_like(extras)
+        for q in range(extras.shape[0]):
+            np.add.at(carried[q], target, extras[q][ii, jj, kk])
         owned = np.zeros(volume.shape, dtype=bool)
-        np.logical_or.at(owned, (ii, jj, owner[ii, jj, kk]), fluid[ii, jj, kk])
+        np.logical_or.at(owned, target, fluid[ii, jj, kk])
         layout = Layout.build(self.spacing, self.z_edges, z_lower, z_upper, owned)
         if inflows is not None:
-            moved, heat = _pass_on_overflow(moved, heat, layout, inflows)
+            moved, carried = _pass_on_overflow(moved, carried, layout, inflows)
         full = moved >= (1.0 - FILL_TOLERANCE) * layout.volume
-        return moved, heat, (owned | (full & (moved > 0))) & is_open
+        fluid = (owned | (full & (moved > 0))) & is_open
+        if self.eos is not None:
+            moved = np.where(fluid, layout.volume, moved)
+        return moved, carried, fluid
 
 
 def _scatter(layout: Layout, u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -385,11 +441,12 @@ def _gather(layout: Layout, fields: tuple[np.ndarray, ...]) -> np.ndarray:
     return np.concatenate([u, fields[3][layout.fluid]])
 
 
-def _transport(volume, energy, fill, temperature, index, area, u, dt, axis):
-    """Donor-cell SMC transport through the faces of one axis (in place, on ``volume``
-    m^3 and ``energy`` K m^3, the energy at the donor's temperature); returns the
-    volume that left the grid through open sides (m^3) and the SMC volumes that entered
-    each cell through its low and its high face (nx, ny, nz) m^3."""
+def _transport(volume, extras, fill, specific, index, area, u, dt, axis):
+    """Donor-cell SMC transport through the faces of one axis, in place on ``volume``
+    (nx, ny, nz) m^3 and ``extras`` (n, nx, ny, nz) (mass kg, energy K kg), which move
+    at the donor's ``specific`` values per m^3 of SMC. Returns what left the grid through
+    open sides (volume m^3, then the extras) and the SMC volumes that entered each cell
+    through its low and its high face (nx, ny, nz) m^3."""
     on = index >= 0
     flux = np.zeros(index.shape)
     flux[on] = u[index[on]] * area[on] * dt
@@ -402,57 +459,61 @@ def _transport(volume, energy, fill, temperature, index, area, u, dt, axis):
     lo, hi = tuple(lo), tuple(hi)
     forward = flux > 0
     padded_fill = np.pad(fill, width)
-    padded_temperature = np.pad(temperature, width)
     smc = flux * np.where(forward, padded_fill[lo], padded_fill[hi])
-    heat = smc * np.where(forward, padded_temperature[lo], padded_temperature[hi])
     # face i + 1 is the high face of cell i, face i its low face
     volume -= smc[hi]
     volume += smc[lo]
-    energy -= heat[hi]
-    energy += heat[lo]
     first = [slice(None)] * 3
     last = [slice(None)] * 3
     first[axis] = 0
     last[axis] = n
-    lost = float(np.sum(smc[tuple(last)]) - np.sum(smc[tuple(first)]))
+    first, last = tuple(first), tuple(last)
+    lost = [float(np.sum(smc[last]) - np.sum(smc[first]))]
+    for quantity, value in zip(extras, specific, strict=True):
+        padded = np.pad(value, width)
+        carried = smc * np.where(forward, padded[lo], padded[hi])
+        quantity -= carried[hi]
+        quantity += carried[lo]
+        lost.append(float(np.sum(carried[last]) - np.sum(carried[first])))
     inflow_low = np.clip(smc[lo], 0.0, None)  # entering cell i through face i
     inflow_high = np.clip(-smc[hi], 0.0, None)  # entering through face i + 1
-    return lost, inflow_low, inflow_high
+    return np.array(lost[:3]), inflow_low, inflow_high
 
 
 OVERFLOW_PASSES = 8
 """Passes of :func:`_pass_on_overflow` (an overflow moves at most this many cells)."""
 
 
-def _pass_on_overflow(volume: np.ndarray, energy: np.ndarray, layout: Layout, inflows):
+def _pass_on_overflow(volume: np.ndarray, extras: np.ndarray, layout: Layout, inflows):
     """Move the SMC above the open volume of front cells (not fluid) on to their open,
     non-fluid neighbours, in the directions the SMC came in (weights: the inflow through
     each face, continued through the opposite face); later passes continue in the
     direction of the previous transfer. What finds no such neighbour stays (the next
-    solve demands it as extra outflow). The energy moves with the volume at the giving
-    cell's temperature. Conservative: returns new arrays (nx, ny, nz)."""
-    volume, energy = volume.copy(), energy.copy()
+    solve demands it as extra outflow). The ``extras`` (mass, energy) move with the
+    volume at the giving cell's values per volume. Conservative: returns new arrays."""
+    volume, extras = volume.copy(), extras.copy()
     receiver = layout.is_open & ~layout.fluid
     weights = list(inflows)
     for _ in range(OVERFLOW_PASSES):
         excess = np.where(receiver, np.clip(volume - layout.volume, 0.0, None), 0.0)
         if not np.any(excess > 0):
             break
-        temperature = np.divide(energy, volume, out=np.zeros_like(volume), where=volume > 0)
+        specific = np.divide(extras, volume, out=np.zeros_like(extras), where=volume > 0)
         total = sum(low + high for low, high in weights)
         share = np.divide(excess, total, out=np.zeros_like(excess), where=total > 0)
         next_weights = []
         for axis, (low, high) in enumerate(weights):
-            forward = np.where(receiver, _shifted(share * low, axis, 1), 0.0)
-            backward = np.where(receiver, _shifted(share * high, axis, -1), 0.0)
-            volume += forward + backward - _shifted(forward, axis, -1) - _shifted(backward, axis, 1)
-            heat_in = np.where(receiver, _shifted(share * low * temperature, axis, 1), 0.0)
-            heat_back = np.where(receiver, _shifted(share * high * temperature, axis, -1), 0.0)
-            energy += heat_in + heat_back
-            energy -= _shifted(heat_in, axis, -1) + _shifted(heat_back, axis, 1)
-            next_weights.append((forward, backward))
+            for amount, value in [(volume, None), *zip(extras, specific, strict=True)]:
+                source_low = share * low if value is None else share * low * value
+                source_high = share * high if value is None else share * high * value
+                forward = np.where(receiver, _shifted(source_low, axis, 1), 0.0)
+                backward = np.where(receiver, _shifted(source_high, axis, -1), 0.0)
+                amount += forward + backward
+                amount -= _shifted(forward, axis, -1) + _shifted(backward, axis, 1)
+                if value is None:
+                    next_weights.append((forward, backward))
         weights = next_weights
-    return volume, energy
+    return volume, extras
 
 
 def _shifted(array: np.ndarray, axis: int, step: int) -> np.ndarray:

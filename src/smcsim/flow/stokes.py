@@ -24,7 +24,9 @@ constraint block ``B`` holds the face areas (``B u`` = outflow of each fluid cel
 m^3/s) and the saddle-point system is
 
     [A  B^T] [u]   [f]
-    [B   0 ] [q] = [g],     p = -q.
+    [B   -C] [q] = [g],     p = -q,
+
+with ``C = 0`` for an incompressible SMC.
 
 Normal strain rates use the same face areas as ``B`` (``D_xx + D_yy + D_zz = B u / V``),
 so plug flow between free-slip plates is reproduced exactly.
@@ -81,7 +83,8 @@ class StokesSystem:
     (n_p, n_rows) of the rows of each fluid cell; ``vertical`` (n_u, n_u) the
     through-thickness (and wall) part of ``A`` and ``in_plane_diagonal`` (n_u,) the rest
     of its diagonal (for the thin-gap preconditioner); ``columns`` (n_u,) the id of each
-    unknown's vertical column of faces (for the column-block preconditioner).
+    unknown's vertical column of faces (for the column-block preconditioner);
+    ``compressibility`` (n_p,) m^3/Pa the pressure block ``-C`` of a compressible SMC.
     """
 
     layout: Layout
@@ -100,6 +103,7 @@ class StokesSystem:
     viscosity: np.ndarray
     wall_speed: float
     collocated: tuple | None = None
+    compressibility: np.ndarray | None = None
 
     def cell_strain(self, u: np.ndarray) -> np.ndarray:
         """Cell-centred strain rate per fluid cell in Mandel form (n_p, 6) 1/s:
@@ -228,6 +232,8 @@ def assemble(
     body_force: np.ndarray | None = None,
     outflow: np.ndarray | None = None,
     fiber_viscosity: np.ndarray | None = None,
+    compressibility: np.ndarray | None = None,
+    eos_pressure: np.ndarray | None = None,
 ) -> StokesSystem:
     """Assemble the creeping-flow system for one stroke.
 
@@ -242,7 +248,11 @@ def assemble(
     so that ``sigma' = V : D'``. It acts on the
     cell-centred strain rate (normal rates of the cell, shear rates averaged over the
     cell's edges, wall edges included), while the isotropic paste part keeps the staggered
-    stencil, which keeps the operator free of checkerboard modes.
+    stencil, which keeps the operator free of checkerboard modes. ``compressibility``
+    (nx, ny, nz) m^3/Pa is ``C = V / (K_t dt)`` of a compressible SMC and
+    ``eos_pressure`` (nx, ny, nz) Pa its pressure at the current density: the constraint
+    rows become ``B u - C q = g + C p_eos`` (backward Euler of the linearised equation of
+    state ``dp = K_t d ln rho``).
     """
     dx, dy, _dz = layout.spacing
     nx, ny, _nz = layout.shape
@@ -316,6 +326,10 @@ def assemble(
     g[cell] = -lift_zz * v_cell
     if outflow is not None:
         g[cell] += np.asarray(outflow, dtype=float)[ii, jj, kk]
+    C = None
+    if compressibility is not None:
+        C = np.asarray(compressibility, dtype=float)[ii, jj, kk]
+        g[cell] += C * np.asarray(eos_pressure, dtype=float)[ii, jj, kk]
     f = -(E.T @ (weights * lift))
     collocated = None
     if fiber_viscosity is not None:
@@ -333,7 +347,7 @@ def assemble(
     return StokesSystem(
         layout=layout, A=A, B=B, f=f, g=g, E=E, lift=lift, weights=weights, kind=kind,
         cells=cells, vertical=vertical, in_plane_diagonal=in_plane_diagonal, columns=columns,
-        viscosity=eta, wall_speed=float(wall_speed), collocated=collocated,
+        viscosity=eta, wall_speed=float(wall_speed), collocated=collocated, compressibility=C,
     )  # fmt: skip
 
 

@@ -438,6 +438,13 @@ class CavityRunConfig(_Frozen):
 SideFriction = Annotated[HydrodynamicFriction | FreeSlip | NoSlip, Field(discriminator="model")]
 
 
+class CavityMaterialConfig(MaterialConfig):
+    """Material of a 3D case: as for the 1D model, plus ``compressible`` (true: the
+    equation of state ``eos`` acts, the mass is conserved; false: incompressible)."""
+
+    compressible: bool = True
+
+
 class CavityFlowCase(_Frozen):
     """A 3D creeping-flow case (``solver = "flow"``): mold, stacks, material, friction on
     the mold faces and the side walls, press, grid, run and sensors ((x, y) in m)."""
@@ -446,7 +453,7 @@ class CavityFlowCase(_Frozen):
     solver: Literal["flow"] = "flow"
     mold: MoldShape = Field(default_factory=FlatMoldConfig)
     charge: list[StackConfig] = Field(default_factory=lambda: [StackConfig()], min_length=1)
-    material: MaterialConfig = Field(default_factory=MaterialConfig)
+    material: CavityMaterialConfig = Field(default_factory=CavityMaterialConfig)
     friction: FrictionConfig = Field(default_factory=FreeSlip)
     side_friction: SideFriction = Field(default_factory=FreeSlip)
     press: PressConfig = Field(default_factory=PressConfig)

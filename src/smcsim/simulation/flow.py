@@ -8,10 +8,12 @@ in ``checkpoints/`` every ``run.checkpoint_interval`` steps; ``restart=True`` co
 from the newest checkpoint (the same results to within the solver tolerance: the
 preconditioner and the warm start are rebuilt).
 
-The SMC is treated as incompressible here (the equation of state is not yet coupled
-into the 3D solver). With ``[material.thermal]`` the SMC conducts heat and exchanges it
-with the molds through the gap conductance (optionally with viscous heating); without
-it, each bit of SMC keeps the temperature of its stack.
+The SMC is compressible through its equation of state (``material.compressible = true``,
+the default; the mass is conserved and the density is a field), or incompressible
+(``false``: the volume is conserved and a full closed cavity stops the press). With
+``[material.thermal]`` the SMC conducts heat and exchanges it with the molds through the
+gap conductance (optionally with viscous heating); without it, each bit of SMC keeps the
+temperature of its stack.
 """
 
 from __future__ import annotations
@@ -181,13 +183,16 @@ def build_flow_model(case: CavityFlowCase) -> FlowModel:
         spacing=grid.spacing, z_edges=grid.face_coordinates(2), bounds=bounds,
         viscosity=case.material.viscosity, friction=case.friction, thermal=thermal,
         mold_temperature=case.mold.temperature,
+        eos=case.material.eos if case.material.compressible else None,
+        reference_density=case.material.density,
         viscous_heating=case.material.thermal is not None
         and case.material.thermal.viscous_heating,
         side_friction=case.side_friction, open_sides=mold.open_sides, rtol=case.run.rtol,
     )  # fmt: skip
     state = FlowState(
-        time=0.0, stroke=0.0, smc_volume=volume, fluid=np.zeros(grid.shape, dtype=bool),
-        temperature=temperature, last_step=case.run.max_step,
+        time=0.0, stroke=0.0, smc_volume=volume, mass=case.material.density * volume,
+        fluid=np.zeros(grid.shape, dtype=bool), temperature=temperature,
+        last_step=case.run.max_step,
     )  # fmt: skip
     state = solver.settle(state)
     return FlowModel(case, mold, grid, solver, state, press, initial_gap)
@@ -232,13 +237,12 @@ def _write_fields(model: FlowModel, solution: FlowSolution, state: FlowState, ou
     fill = np.divide(
         state.smc_volume, layout.volume, out=np.zeros(layout.shape), where=layout.volume > 0
     )
-    density = model.case.material.density
     cell_data = {
         "fill": fill,
         "fluid": layout.fluid.astype(np.uint8),
         "velocity_m_s": fields["velocity"],
         "pressure_Pa": fields["pressure"],
-        "density_kg_m3": np.where(fill > 0, density, 0.0),
+        "density_kg_m3": state.density(),
         "temperature_K": np.where(state.smc_volume > 0, state.temperature, 0.0),
         "viscosity_Pa_s": fields["viscosity"],
         "shear_rate_1_s": fields["shear_rate"],
@@ -256,34 +260,51 @@ def _write_fields(model: FlowModel, solution: FlowSolution, state: FlowState, ou
     return path
 
 
-def _checkpoint(
-    out: Path, step: int, state: FlowState, press_state: ControllerState, speed: float,
-    rows, output_index: int, next_output: float, case: CavityFlowCase,
-) -> None:  # fmt: skip
+@dataclass
+class _Position:
+    """Where the run loop stands besides the solver state (restored on restart):
+    ``step``, the commanded ``speed`` m/s and the press state, the history ``rows``, the
+    next output's index and time s, and the step ``dt_guess`` s the next solve assumes."""
+
+    step: int
+    speed: float
+    press_state: ControllerState
+    rows: list
+    output_index: int
+    next_output: float
+    dt_guess: float
+
+
+def _checkpoint(out: Path, state: FlowState, position: _Position, case: CavityFlowCase) -> None:
     folder = out / "checkpoints"
+    press = position.press_state
     scalars = {
-        "step": step, "time": state.time, "stroke": state.stroke, "last_step": state.last_step,
-        "outflow_volume": state.outflow_volume, "speed": speed, "output_index": output_index,
-        "next_output": next_output, "press_step": press_state.step,
-        "press_time": press_state.time,
-        "press_speed": np.nan if press_state.speed is None else press_state.speed,
-        "press_switch_step": -1 if press_state.switch_step is None else press_state.switch_step,
-        "press_switch_time": np.nan if press_state.switch_time is None else press_state.switch_time,
-        "press_error_sum": press_state.error_sum,
+        "step": position.step, "time": state.time, "stroke": state.stroke,
+        "last_step": state.last_step, "outflow_volume": state.outflow_volume,
+        "outflow_mass": state.outflow_mass, "speed": position.speed,
+        "output_index": position.output_index, "next_output": position.next_output,
+        "dt_guess": position.dt_guess, "press_step": press.step, "press_time": press.time,
+        "press_speed": np.nan if press.speed is None else press.speed,
+        "press_switch_step": -1 if press.switch_step is None else press.switch_step,
+        "press_switch_time": np.nan if press.switch_time is None else press.switch_time,
+        "press_error_sum": press.error_sum,
     }  # fmt: skip
     arrays = {
         "smc_volume": state.smc_volume,
+        "mass": state.mass,
         "fluid": state.fluid,
         "temperature": state.temperature,
-        "history": np.array(rows, dtype=float).reshape(len(rows), -1),
+        "history": np.array(position.rows, dtype=float).reshape(len(position.rows), -1),
     }
-    save_checkpoint(folder / checkpoint_name(step), arrays, scalars, {"case": case.model_dump()})
+    save_checkpoint(
+        folder / checkpoint_name(position.step), arrays, scalars, {"case": case.model_dump()}
+    )
     kept = sorted(folder.glob("checkpoint_*.h5"))
     for old in kept[:-KEPT_CHECKPOINTS]:
         old.unlink(missing_ok=True)
 
 
-def _restore(out: Path, model: FlowModel):
+def _restore(out: Path) -> tuple[FlowState, _Position]:
     path = latest_checkpoint(out / "checkpoints")
     if path is None:
         raise FileNotFoundError(f"no checkpoint in {out / 'checkpoints'} to restart from")
@@ -291,8 +312,9 @@ def _restore(out: Path, model: FlowModel):
     s, a = checkpoint.scalars, checkpoint.arrays
     state = FlowState(
         time=s["time"], stroke=s["stroke"], smc_volume=a["smc_volume"],
-        fluid=a["fluid"].astype(bool), temperature=a["temperature"], last_step=s["last_step"],
-        outflow_volume=s["outflow_volume"],
+        mass=a["mass"], fluid=a["fluid"].astype(bool), temperature=a["temperature"],
+        last_step=s["last_step"], outflow_volume=s["outflow_volume"],
+        outflow_mass=s["outflow_mass"],
     )  # fmt: skip
     press_state = ControllerState(
         step=int(s["press_step"]), time=s["press_time"],
@@ -301,9 +323,12 @@ def _restore(out: Path, model: FlowModel):
         switch_time=None if np.isnan(s["press_switch_time"]) else s["press_switch_time"],
         error_sum=s["press_error_sum"],
     )  # fmt: skip
-    rows = [list(row) for row in a["history"]]
-    return (state, press_state, s["speed"], rows, int(s["step"]), int(s["output_index"]),
-            s["next_output"])  # fmt: skip
+    position = _Position(
+        step=int(s["step"]), speed=s["speed"], press_state=press_state,
+        rows=[list(row) for row in a["history"]], output_index=int(s["output_index"]),
+        next_output=s["next_output"], dt_guess=s["dt_guess"],
+    )  # fmt: skip
+    return state, position
 
 
 def run_flow_case(
@@ -326,55 +351,70 @@ def run_flow_case(
     columns = HISTORY_COLUMNS + sensor_columns
     pvd_path = out / "fields.pvd"
     if restart:
-        state, press_state, speed, rows, step, output_index, next_output = _restore(out, model)
+        state, position = _restore(out)
         pvd = PvdCollection.from_existing(pvd_path, restart_time=state.time)
     else:
         state = model.initial
-        press_state = model.press.initial_state()
         speed, press_state = model.press.commanded_speed(
-            model.initial_gap, 0.0, run.max_step, press_state
+            model.initial_gap, 0.0, run.max_step, model.press.initial_state()
         )
-        rows, step, output_index, next_output = [], 0, 0, 0.0
+        position = _Position(0, speed, press_state, [], 0, 0.0, min(state.last_step, run.max_step))
         pvd = PvdCollection(pvd_path)
+    p = position
     initial_volume = float(model.initial.smc_volume.sum())
+    initial_mass = float(model.initial.mass.sum())
     cavity_volume = None
     error = None
     fill_time = None
     solution = None
+    compressible = solver.eos is not None
     while True:
         gap = model.gap(state.stroke)
+        cap = run.max_step
+        if run.end_time is not None:
+            cap = min(cap, run.end_time - state.time)
+        if run.final_gap is not None and p.speed > 0:
+            cap = min(cap, (gap - run.final_gap) / p.speed)
+        upcoming = p.next_output
+        if upcoming <= state.time + 1e-12:  # this state is written below: aim at the next
+            upcoming = p.next_output + run.output_interval
+        cap = max(min(cap, upcoming - state.time), 1e-9 * run.output_interval)
+        dt = min(p.dt_guess, cap)
         try:
-            solution = solver.solve(state, speed)
+            solution = solver.solve(state, p.speed, dt)
+            stable = solver.stable_step(solution, p.speed, run.front_fraction)
+            if compressible and stable < dt * (1 - 1e-6):
+                dt = stable  # the step the solve assumed was too long for the front
+                solution = solver.solve(state, p.speed, dt)
         except FlowSolverError as failure:
             error = f"t = {state.time:.6g} s, gap {gap:.6g} m: {failure}"
-            _checkpoint(out, step, state, press_state, speed, rows, output_index, next_output,
-                        case)  # fmt: skip
+            _checkpoint(out, state, p, case)
             break
         layout = solution.layout
         if cavity_volume is None:
             cavity_volume = float(layout.volume.sum())
         filled = float(layout.volume[layout.fluid].sum())
         smc = float(state.smc_volume.sum())
+        mass = float(state.mass.sum())
         row = [
-            state.time, gap, speed, solution.force, filled, smc,
-            smc * case.material.density,
-            float(np.sum(state.temperature * state.smc_volume) / max(smc, 1e-300)),
+            state.time, gap, p.speed, solution.force, filled, smc, mass,
+            float(np.sum(state.temperature * state.mass) / max(mass, 1e-300)),
             int(layout.fluid.sum()), solution.picard_iterations, solution.krylov_iterations,
             *_sensor_pressures(model, solution),
         ]  # fmt: skip
-        rows.append(row)
+        p.rows.append(row)
         cavity_full = bool(np.all(layout.fluid[layout.is_open]))
         done = (
             (run.final_gap is not None and gap <= run.final_gap * (1 + 1e-9))
             or (run.end_time is not None and state.time >= run.end_time * (1 - 1e-12))
-            or cavity_full
-            or step >= run.max_steps
+            or (cavity_full and not compressible)  # an incompressible charge stops the press
+            or p.step >= run.max_steps
         )
-        if state.time >= next_output - 1e-12 or done:
-            path = _write_fields(model, solution, state, out, output_index)
+        if state.time >= p.next_output - 1e-12 or done:
+            path = _write_fields(model, solution, state, out, p.output_index)
             pvd.add(state.time, path)
-            output_index += 1
-            next_output = output_index * run.output_interval
+            p.output_index += 1
+            p.next_output = p.output_index * run.output_interval
         if progress is not None:
             progress({"time": state.time, "gap": gap, "force": solution.force,
                       "fill": filled / max(cavity_volume, 1e-300)})  # fmt: skip
@@ -382,44 +422,43 @@ def run_flow_case(
             fill_time = state.time
         if done:
             break
-        dt = min(solver.stable_step(solution, speed, run.front_fraction), run.max_step)
-        if run.end_time is not None:
-            dt = min(dt, run.end_time - state.time)
-        if run.final_gap is not None and speed > 0:
-            dt = min(dt, (gap - run.final_gap) / speed)
-        dt = min(dt, max(next_output - state.time, 1e-9 * run.output_interval))
-        state = solver.advance(state, solution, dt, speed)
-        speed, press_state = model.press.commanded_speed(
-            model.gap(state.stroke), solution.force, dt, press_state
+        if not compressible:
+            dt = min(stable, cap)
+        state = solver.advance(state, solution, dt, p.speed)
+        p.dt_guess = min(stable, run.max_step)
+        p.speed, p.press_state = model.press.commanded_speed(
+            model.gap(state.stroke), solution.force, dt, p.press_state
         )
-        step += 1
-        if step % run.checkpoint_interval == 0:
-            _checkpoint(out, step, state, press_state, speed, rows, output_index, next_output,
-                        case)  # fmt: skip
-    forces = [row[3] for row in rows]
+        p.step += 1
+        if p.step % run.checkpoint_interval == 0:
+            _checkpoint(out, state, p, case)
+    forces = [row[3] for row in p.rows]
     summary = {
         "case": case.name,
         "smcsim_version": __version__,
-        "steps": step,
+        "steps": p.step,
         "grid_shape": list(model.grid.shape),
         "grid_spacing_m": list(model.grid.spacing),
-        "switch_time_s": press_state.switch_time,
+        "switch_time_s": p.press_state.switch_time,
         "fill_time_s": fill_time,
         "max_force_N": max(forces) if forces else None,
         "final_gap_m": model.gap(state.stroke),
         "smc_volume_change": float(state.smc_volume.sum()) / initial_volume - 1.0,
+        "smc_mass_change": float(state.mass.sum()) / initial_mass - 1.0,
         "outflow_volume_m3": state.outflow_volume,
-        "krylov_iterations": int(sum(row[10] for row in rows)),
+        "outflow_mass_kg": state.outflow_mass,
+        "compressible": compressible,
+        "krylov_iterations": int(sum(row[10] for row in p.rows)),
         "wall_time_s": clock.perf_counter() - start,
         "error": error,
     }
-    write_csv(out / "history.csv", columns, np.array(rows, dtype=float))
+    write_csv(out / "history.csv", columns, np.array(p.rows, dtype=float))
     write_json(out / "summary.json", summary)
-    if rows:
-        history = np.array(rows, dtype=float)
+    if p.rows:
+        history = np.array(p.rows, dtype=float)
         plot_press_history(out / "plots" / "press.png", history[:, 0], history[:, 1],
                            history[:, 3], title=case.name)  # fmt: skip
-    result = FlowRun(columns, rows, summary, out, error)
+    result = FlowRun(columns, p.rows, summary, out, error)
     if error is not None:
         raise FlowRunError(f"the 3D flow solve stopped at {error}; results so far are in {out}")
     return result
