@@ -175,3 +175,52 @@ def test_non_positive_viscosity_is_a_case_error(tmp_path):
             _write_small_case(tmp_path), {"material.viscosity": {"model": "newtonian",
                                                                  "viscosity": 0.0}}
         )  # fmt: skip
+
+
+def test_heated_charge_warms_towards_the_mold_temperature(tmp_path):
+    """With [material.thermal] the SMC exchanges heat with the 145 C molds: the mean
+    temperature rises monotonically, stays below the mold temperature, and the hotter,
+    thinner-flowing charge needs less force than an adiabatic one at the same gap."""
+    base = load_case(_write_small_case(tmp_path))
+    thermal = {"conductivity": 0.5, "heat_capacity": 1530.0, "gap_conductance": 1000.0}
+    data = base.model_dump()
+    data["mold"]["temperature"] = 418.15
+    data["material"]["viscosity"] = {"model": "cross_wlf"}
+    from smcsim.io.schema import parse_case
+
+    cold = run_flow_case(parse_case(data), tmp_path / "cold")
+    data["material"]["thermal"] = thermal
+    warm = run_flow_case(parse_case(data), tmp_path / "warm")
+    temperature = warm.column("mean_temperature_K")
+    assert np.all(np.diff(temperature) > 0) and temperature[-1] < 418.15
+    assert temperature[-1] > temperature[0] + 1.0
+    assert np.allclose(cold.column("mean_temperature_K"), 298.15)
+    assert warm.column("force_N")[-1] < cold.column("force_N")[-1]
+
+
+def test_compressible_charge_packs_a_closed_cavity(tmp_path):
+    """A stack that fills a closed box: after the fill the compressible SMC is packed (the
+    press goes on closing, the density and force rise; the force tends to the equation of
+    state's K0 ln(V0 / V) times the mold area), the mass stays exact; an incompressible
+    charge ends the run at the fill."""
+    from smcsim.io.schema import parse_case
+
+    data = load_case(_write_small_case(tmp_path)).model_dump()
+    data["mold"] = {"kind": "flat_box", "length": 0.04, "width": 0.02, "gap": 0.004}
+    data["charge"] = [{"size": [0.03, 0.02, 0.004]}]
+    data["run"]["final_gap"] = 0.0028
+    packed = run_flow_case(parse_case(data), tmp_path / "packed")
+    fill = packed.summary["fill_time_s"]
+    assert fill is not None and packed.column("gap_m")[-1] == pytest.approx(0.0028)
+    time, force = packed.column("time_s"), packed.column("force_N")
+    assert force[-1] > 1.5 * force[time <= fill][-1]
+    mass = packed.column("smc_mass_kg")
+    assert mass[-1] == pytest.approx(mass[0], rel=1e-12)
+    volume = packed.column("smc_volume_m3")
+    assert volume[-1] < 0.95 * volume[0]
+    packing = 1.9e8 * np.log(volume[0] / volume[-1]) * 0.04 * 0.02
+    assert force[-1] == pytest.approx(packing, rel=0.1)
+    data["material"]["compressible"] = False
+    stopped = run_flow_case(parse_case(data), tmp_path / "stopped")
+    assert stopped.column("gap_m")[-1] > 0.0028
+    assert stopped.column("smc_volume_m3")[-1] == pytest.approx(volume[0], rel=1e-12)

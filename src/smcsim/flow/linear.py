@@ -84,6 +84,7 @@ def _signature(system: StokesSystem) -> tuple:
         layout.u_index.tobytes(),
         layout.v_index.tobytes(),
         layout.w_index.tobytes(),
+        layout.pressure_index.tobytes(),
     )
 
 

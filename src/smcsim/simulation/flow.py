@@ -380,6 +380,11 @@ def run_flow_case(
             upcoming = p.next_output + run.output_interval
         cap = max(min(cap, upcoming - state.time), 1e-9 * run.output_interval)
         dt = min(p.dt_guess, cap)
+        if not compressible:
+            layout = solver.layout(state)
+            if np.all(layout.fluid[layout.is_open]):  # a full cavity stops the press
+                fill_time = state.time if fill_time is None else fill_time
+                break
         try:
             solution = solver.solve(state, p.speed, dt)
             stable = solver.stable_step(solution, p.speed, run.front_fraction)
