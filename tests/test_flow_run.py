@@ -21,7 +21,7 @@ def test_flow_cases_are_built_in():
 
 
 def test_linear_compression_3d_case_matches_eq_4_49(tmp_path):
-    """The built-in case at its default grid (2.5 x 50 x 0.5 mm, K0 = 190 MPa): force
+    """The built-in case at its default grid (2 x 50 x 0.5 mm, K0 = 190 MPa): force
     within 5 % of eq. 4.49 (no inertia) from 5 mm to 1.5 mm, SMC mass conserved to
     rounding, the volume compacted by no more than p_max / K0, and the VTU files open
     with meshio with the expected cells and fields."""
@@ -46,7 +46,7 @@ def test_linear_compression_3d_case_matches_eq_4_49(tmp_path):
     mesh = meshio.read(files[-1])
     fill = mesh.cell_data["fill"][0]
     open_volume = 0.2 * 0.05 * 0.0015
-    cell_volume = 0.0025 * 0.05 * 0.0005
+    cell_volume = 0.002 * 0.05 * 0.0005
     assert len(fill) == pytest.approx(open_volume / cell_volume, rel=1e-9)
     for name in ("velocity_m_s", "pressure_Pa", "density_kg_m3", "temperature_K",
                  "viscosity_Pa_s", "shear_rate_1_s"):  # fmt: skip

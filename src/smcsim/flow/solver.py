@@ -480,38 +480,44 @@ def _transport(volume, extras, fill, specific, index, area, u, dt, axis):
     return np.array(lost[:3]), inflow_low, inflow_high
 
 
-OVERFLOW_PASSES = 8
+OVERFLOW_PASSES = 32
 """Passes of :func:`_pass_on_overflow` (an overflow moves at most this many cells)."""
 
 
 def _pass_on_overflow(volume: np.ndarray, extras: np.ndarray, layout: Layout, inflows):
     """Move the SMC above the open volume of front cells (not fluid) on to their open,
-    non-fluid neighbours, in the directions the SMC came in (weights: the inflow through
-    each face, continued through the opposite face); later passes continue in the
-    direction of the previous transfer. What finds no such neighbour stays (the next
-    solve demands it as extra outflow). The ``extras`` (mass, energy) move with the
+    non-fluid neighbours: in the directions the SMC came in (weights: the inflow through
+    each face, continued through the opposite face), or, where that way is blocked (a
+    wall, a fluid cell), equally to every open non-fluid neighbour; later passes continue
+    in the direction of the previous transfer. What finds no such neighbour stays (the
+    next solve demands it as extra outflow). The ``extras`` (mass, energy) move with the
     volume at the giving cell's values per volume. Conservative: returns new arrays."""
     volume, extras = volume.copy(), extras.copy()
     receiver = layout.is_open & ~layout.fluid
-    weights = list(inflows)
+    # open[d]: the neighbour in direction d = (axis, step) can receive
+    directions = [(axis, step) for axis in range(3) for step in (1, -1)]
+    reachable = [_shifted(receiver, axis, -step) for axis, step in directions]
+    weights = [w for low, high in inflows for w in (low, high)]
     for _ in range(OVERFLOW_PASSES):
         excess = np.where(receiver, np.clip(volume - layout.volume, 0.0, None), 0.0)
         if not np.any(excess > 0):
             break
-        specific = np.divide(extras, volume, out=np.zeros_like(extras), where=volume > 0)
-        total = sum(low + high for low, high in weights)
+        masked = [np.where(ok, w, 0.0) for w, ok in zip(weights, reachable, strict=True)]
+        total = sum(masked)
+        blocked = total <= 0
+        masked = [np.where(blocked, ok.astype(float), w) for w, ok in zip(masked, reachable,
+                  strict=True)]  # fmt: skip
+        total = sum(masked)
         share = np.divide(excess, total, out=np.zeros_like(excess), where=total > 0)
+        specific = np.divide(extras, volume, out=np.zeros_like(extras), where=volume > 0)
         next_weights = []
-        for axis, (low, high) in enumerate(weights):
-            for amount, value in [(volume, None), *zip(extras, specific, strict=True)]:
-                source_low = share * low if value is None else share * low * value
-                source_high = share * high if value is None else share * high * value
-                forward = np.where(receiver, _shifted(source_low, axis, 1), 0.0)
-                backward = np.where(receiver, _shifted(source_high, axis, -1), 0.0)
-                amount += forward + backward
-                amount -= _shifted(forward, axis, -1) + _shifted(backward, axis, 1)
-                if value is None:
-                    next_weights.append((forward, backward))
+        for (axis, step), w in zip(directions, masked, strict=True):
+            given = share * w
+            arrived = _shifted(given, axis, step)
+            volume += arrived - given
+            for quantity, value in zip(extras, specific, strict=True):
+                quantity += _shifted(given * value, axis, step) - given * value
+            next_weights.append(arrived)
         weights = next_weights
     return volume, extras
 

@@ -53,8 +53,8 @@ from smcsim.io.fields import PvdCollection, write_grid_vtu
 from smcsim.io.plots import plot_fill_top_view, plot_press_history
 from smcsim.io.schema import CavityFlowCase
 from smcsim.io.writers import write_csv, write_json
-from smcsim.press import ControllerState, ForceController, Press, PressProfile
-from smcsim.rheology.thermal import ThermalProperties
+from smcsim.press import ControllerState, Press
+from smcsim.simulation._common import press_from_config, thermal_from_material
 
 __all__ = ["FlowModel", "FlowRunError", "build_flow_model", "run_flow_case"]
 
@@ -157,28 +157,14 @@ def build_flow_model(case: CavityFlowCase) -> FlowModel:
         np.einsum("s...,s->...", fractions, temperatures) / np.maximum(filled, 1e-300),
         float(np.mean(temperatures)),
     )
-    profile = PressProfile.from_pairs(case.press.profile)
-    controller = None
-    if case.press.max_force is not None:
-        controller = ForceController.for_profile(
-            profile, max_force=case.press.max_force, proportional=case.press.proportional_gain,
-            integral=case.press.integral_gain, error_scale=case.press.error_scale,
-        )  # fmt: skip
-    press = Press(profile=profile, controller=controller, compliance=case.press.stiffness)
-    if case.run.final_gap is not None and controller is None:
-        profile.time_to_close(initial_gap, case.run.final_gap)
+    press = press_from_config(case.press)
+    if case.run.final_gap is not None and press.controller is None:
+        press.profile.time_to_close(initial_gap, case.run.final_gap)
 
     def bounds(stroke: float):
         return column_bounds(mold, grid, stroke, where="cells")
 
-    thermal = None
-    if case.material.thermal is not None:
-        thermal = ThermalProperties(
-            density=case.material.density,
-            conductivity=case.material.thermal.conductivity,
-            heat_capacity=case.material.thermal.heat_capacity,
-            gap_conductance=case.material.thermal.gap_conductance,
-        )
+    thermal = thermal_from_material(case.material)
     solver = FlowSolver(
         spacing=grid.spacing, z_edges=grid.face_coordinates(2), bounds=bounds,
         viscosity=case.material.viscosity, friction=case.friction, thermal=thermal,

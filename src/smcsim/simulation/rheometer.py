@@ -12,9 +12,8 @@ from smcsim.io.plots import plot_rheometer_history, plot_rheometer_sweep
 from smcsim.io.schema import RheometerCase
 from smcsim.io.writers import write_csv, write_json
 from smcsim.orientation import initial_state
-from smcsim.press import ForceController, Press, PressProfile
-from smcsim.rheology.thermal import ThermalProperties
 from smcsim.rheometer.model import RheometerError, RheometerHistory, RheometerSetup, simulate
+from smcsim.simulation._common import press_from_config, thermal_from_material
 
 __all__ = ["RheometerRun", "build_rheometer_setup", "run_rheometer_case", "write_rheometer_results"]
 
@@ -33,31 +32,15 @@ class RheometerRun:
 
 def build_rheometer_setup(case: RheometerCase) -> RheometerSetup:
     """The model's :class:`RheometerSetup` from a validated case."""
-    profile = PressProfile.from_pairs(case.press.profile)
-    controller = None
-    if case.press.max_force is not None:
-        controller = ForceController.for_profile(
-            profile,
-            max_force=case.press.max_force,
-            proportional=case.press.proportional_gain,
-            integral=case.press.integral_gain,
-            error_scale=case.press.error_scale,
-        )
-    thermal = None
-    if case.material.thermal is not None:
-        thermal = ThermalProperties(
-            density=case.material.density,
-            conductivity=case.material.thermal.conductivity,
-            heat_capacity=case.material.thermal.heat_capacity,
-            gap_conductance=case.material.thermal.gap_conductance,
-        )
+    press = press_from_config(case.press)
+    thermal = thermal_from_material(case.material)
     fibers = case.fibers
     return RheometerSetup(
         mold_length=case.mold.length,
         width=case.mold.width,
         stack_length=case.charge.length,
         initial_gap=case.charge.thickness,
-        press=Press(profile=profile, controller=controller, compliance=case.press.stiffness),
+        press=press,
         density=case.material.density,
         viscosity=case.material.viscosity,
         eos=case.material.eos,
