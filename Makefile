@@ -38,6 +38,7 @@ format: $(VENV)/.installed-test
 bench: $(VENV)/.installed-test
 	$(BIN)/python bench/orientation.py --out bench/results
 	$(BIN)/python bench/rheometer.py --out bench/results
+	$(BIN)/python bench/flow.py --out bench/results
 
 clean:
 	rm -rf $(VENV) results build src/*.egg-info .pytest_cache

@@ -92,14 +92,17 @@ def _amg(matrix: sp.csr_matrix):
     if matrix.shape[0] == 0:
         return lambda r: r
     if matrix.shape[0] < 50:
-        lu = spla.splu(sp.csc_matrix(matrix))
-        return lu.solve
+        try:
+            return spla.splu(sp.csc_matrix(matrix)).solve
+        except RuntimeError:  # singular: e.g. the rigid vertical motion of a lone fluid cell
+            inverse = np.linalg.pinv(matrix.toarray())
+            return lambda r: inverse @ r
     ml = pyamg.smoothed_aggregation_solver(
         sp.csr_matrix(matrix),
         strength=("symmetric", {"theta": 0.0}),
         presmoother=("gauss_seidel", {"sweep": "symmetric"}),
         postsmoother=("gauss_seidel", {"sweep": "symmetric"}),
-        max_coarse=200,
+        max_coarse=30,  # pyamg's dense coarse pseudo-inverse is slow with threaded BLAS
     )
     for level in ml.levels[1:]:
         level.A = level.A.tocsr()  # Gauss-Seidel on CSR is faster than on 1 x 1 BSR blocks

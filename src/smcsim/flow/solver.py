@@ -45,6 +45,10 @@ FILL_TOLERANCE = 1e-6
 lower threshold, with partly filled cells in the solve, smears the front: the fluid
 region then runs ahead of the SMC; waiting for full cells costs an O(dx / X) force
 error instead, which falls with the grid.)"""
+DRAIN_TOLERANCE = 0.05
+"""An incompressible fluid cell that has lost more than this fraction of its SMC (it
+drains through a free surface) leaves the fluid; otherwise its correction
+``excess / last_step`` would grow as the step shrinks and run away."""
 SLIP_REGULARISATION = 1e-4
 """Slip speed in m/s below which a nonlinear friction law's secant coefficient is capped
 (``tau(|v_s|) / max(|v_s|, v_reg)``), as in the 1D model."""
@@ -412,7 +416,10 @@ class FlowSolver:
         if inflows is not None:
             moved, carried = _pass_on_overflow(moved, carried, layout, inflows)
         full = moved >= (1.0 - FILL_TOLERANCE) * layout.volume
-        fluid = (owned | (full & (moved > 0))) & is_open
+        kept = owned
+        if self.eos is None:  # a fluid cell that drained (free surface) is a front cell again
+            kept = owned & (moved >= (1.0 - DRAIN_TOLERANCE) * layout.volume)
+        fluid = (kept | (full & (moved > 0))) & is_open
         if self.eos is not None:
             moved = np.where(fluid, layout.volume, moved)
         return moved, carried, fluid

@@ -341,9 +341,8 @@ def run_flow_case(
         pvd = PvdCollection.from_existing(pvd_path, restart_time=state.time)
     else:
         state = model.initial
-        speed, press_state = model.press.commanded_speed(
-            model.initial_gap, 0.0, run.max_step, model.press.initial_state()
-        )
+        press_state = model.press.initial_state()  # the controller's clock starts with step 1
+        speed = float(model.press.profile.speed(model.initial_gap))
         position = _Position(0, speed, press_state, [], 0, 0.0, min(state.last_step, run.max_step))
         pvd = PvdCollection(pvd_path)
     p = position
@@ -354,6 +353,7 @@ def run_flow_case(
     fill_time = None
     solution = None
     compressible = solver.eos is not None
+    stops_when_full = not compressible and not model.mold.open_sides
     while True:
         gap = model.gap(state.stroke)
         cap = run.max_step
@@ -366,7 +366,7 @@ def run_flow_case(
             upcoming = p.next_output + run.output_interval
         cap = max(min(cap, upcoming - state.time), 1e-9 * run.output_interval)
         dt = min(p.dt_guess, cap)
-        if not compressible:
+        if stops_when_full:
             layout = solver.layout(state)
             if np.all(layout.fluid[layout.is_open]):  # a full cavity stops the press
                 fill_time = state.time if fill_time is None else fill_time
@@ -398,7 +398,7 @@ def run_flow_case(
         done = (
             (run.final_gap is not None and gap <= run.final_gap * (1 + 1e-9))
             or (run.end_time is not None and state.time >= run.end_time * (1 - 1e-12))
-            or (cavity_full and not compressible)  # an incompressible charge stops the press
+            or (cavity_full and stops_when_full)  # an incompressible charge stops the press
             or p.step >= run.max_steps
         )
         if state.time >= p.next_output - 1e-12 or done:
@@ -443,7 +443,7 @@ def run_flow_case(
         "wall_time_s": clock.perf_counter() - start,
         "error": error,
     }
-    write_csv(out / "history.csv", columns, np.array(p.rows, dtype=float))
+    write_csv(out / "history.csv", columns, np.array(p.rows, dtype=float).reshape(-1, len(columns)))
     write_json(out / "summary.json", summary)
     if p.rows:
         history = np.array(p.rows, dtype=float)
