@@ -217,6 +217,7 @@ class FlowSolver:
         compressibility = eos_pressure = outflow = None
         if self.eos is None:
             excess = np.where(layout.fluid, state.smc_volume - layout.volume, 0.0)
+            excess[np.abs(excess) <= 1e-12 * layout.volume] = 0.0  # rounding is no demand
             outflow = excess / state.last_step
         else:
             if dt is None or not dt > 0:

@@ -280,7 +280,9 @@ def _checkpoint(out: Path, state: FlowState, position: _Position, case: CavityFl
         "mass": state.mass,
         "fluid": state.fluid,
         "temperature": state.temperature,
-        "history": np.array(position.rows, dtype=float).reshape(len(position.rows), -1),
+        "history": np.array(position.rows, dtype=float).reshape(
+            len(position.rows), len(HISTORY_COLUMNS) + len(case.sensors)
+        ),
     }
     save_checkpoint(
         folder / checkpoint_name(position.step), arrays, scalars, {"case": case.model_dump()}

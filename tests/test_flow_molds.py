@@ -1,0 +1,131 @@
+"""The ribbed mold from case file to results folder: ``ribbed_plate`` (three ribs of
+different width and draft filled from a central stack)."""
+
+from __future__ import annotations
+
+import math
+
+import meshio
+import numpy as np
+import pytest
+
+from smcsim.flow.layout import Layout
+from smcsim.io.schema import load_case
+from smcsim.simulation.flow import build_flow_model, run_flow_case
+
+MASS_TOLERANCE = 5e-3
+"""Issue requirement: the SMC mass is conserved within 0.5 % in every built-in case."""
+RIBBED_STACK = 0.04 * 0.04 * 0.009
+
+
+def final_state(model, result, out):
+    """SMC volume (m^3) and mass (kg) per cell (nx, ny, nz) and the layout at the end of a
+    run, from the last VTU file (written on the open cells of that layout)."""
+    grid = model.grid
+    stroke = model.initial_gap - result.column("gap_m")[-1]
+    z_lower, z_upper = model.solver.bounds(stroke)
+    layout = Layout.build(
+        grid.spacing, grid.face_coordinates(2), z_lower, z_upper, np.zeros(grid.shape, bool)
+    )
+    mesh = meshio.read(sorted((out / "fields").glob("*.vtu"))[-1])
+    assert len(mesh.cells[0].data) == layout.is_open.sum()
+    fill = np.zeros(grid.shape)
+    density = np.zeros(grid.shape)
+    fill[layout.is_open] = mesh.cell_data["fill"][0]
+    density[layout.is_open] = mesh.cell_data["density_kg_m3"][0]
+    volume = fill * layout.volume
+    return volume, volume * density, layout
+
+
+def check_conservation(case, result, volume, mass, stack_volume):
+    """Mass within 0.5 % over the whole history and in the last VTU file; incompressible:
+    the SMC volume equals the stacks' volume; nothing leaves the closed mold."""
+    density = case.material.density
+    history = result.column("smc_mass_kg")
+    assert np.abs(history / (density * stack_volume) - 1).max() < MASS_TOLERANCE
+    assert mass.sum() == pytest.approx(density * stack_volume, rel=MASS_TOLERANCE)
+    assert volume.sum() == pytest.approx(stack_volume, rel=MASS_TOLERANCE)
+    assert result.summary["outflow_volume_m3"] == pytest.approx(0.0, abs=1e-15)
+
+
+# --------------------------------------------------------------------------------------
+# ribbed plate
+
+
+def rib_cells(model, layout, rib):
+    """Open cells below the plate (z < 0) in the groove columns of ``rib``."""
+    x = model.grid.cell_centers(0)
+    z = model.grid.cell_centers(2)
+    z_lower, _ = model.solver.bounds(0.0)
+    columns = (np.abs(x - rib.position) < rib.width)[:, None] & (z_lower < -1e-9)
+    return columns[..., None] & (z < 0.0) & layout.is_open
+
+
+@pytest.mark.parametrize(
+    ("spacing", "columns"), [(None, (2, 2, 4)), ((2e-3, 4e-3, 1e-3), (1, 1, 2))]
+)
+def test_ribbed_plate_grooves_on_the_grid(spacing, columns):
+    """The solver sees the cavity at the cell centres: each groove becomes ``columns``
+    full-depth columns with vertical flanks (2, 2 and 4 mm wide: the draft lies within a
+    cell), so the groove sections are 16, 12 and 28 mm^2 against 17.8, 11.4 and 28 mm^2 of
+    the drafted trapezoids; the stack holds exactly its 40 x 40 x 9 mm^3."""
+    case = load_case("ribbed_plate")
+    if spacing is not None:
+        case = load_case("ribbed_plate", {"grid.spacing": list(spacing)})
+    model = build_flow_model(case)
+    x = model.grid.cell_centers(0)
+    z_lower = model.solver.bounds(0.0)[0][:, 0]
+    assert np.allclose(model.solver.bounds(0.0)[0], z_lower[:, None])  # ribs run along y
+    for rib, count in zip(case.mold.ribs, columns, strict=True):
+        near = np.abs(x - rib.position) < rib.width
+        groove = near & (z_lower < -1e-9)
+        assert groove.sum() == count
+        np.testing.assert_allclose(z_lower[groove], -rib.height, rtol=1e-9)
+        bottom = rib.width - 2 * rib.height * math.tan(math.radians(rib.draft_deg))
+        exact = 0.5 * (rib.width + bottom) * rib.height
+        section = -z_lower[near].sum() * model.grid.spacing[0]
+        assert section == pytest.approx(exact, rel=0.12)
+    assert model.initial.smc_volume.sum() == pytest.approx(RIBBED_STACK, rel=1e-12)
+    assert model.initial_gap == pytest.approx(0.009, rel=1e-12)
+
+
+def run_ribbed_plate(tmp_path, overrides):
+    case = load_case("ribbed_plate", {"run.output_interval": 10.0, **overrides})
+    result = run_flow_case(case, tmp_path)
+    model = build_flow_model(case)
+    volume, mass, layout = final_state(model, result, tmp_path)
+    assert result.summary["error"] is None
+    assert result.column("gap_m")[-1] == pytest.approx(0.003)
+    check_conservation(case, result, volume, mass, RIBBED_STACK)
+    fills = []
+    for rib in case.mold.ribs:
+        cells = rib_cells(model, layout, rib)
+        fills.append(volume[cells].sum() / layout.volume[cells].sum())
+    # mirror symmetric in y, up to front cells that fill a step apart (solver tolerance)
+    thickness = volume.sum(axis=2)
+    np.testing.assert_allclose(thickness, thickness[:, ::-1], atol=0.02 * thickness.max())
+    half = thickness.shape[1] // 2
+    low, high = thickness[:, :half].sum(), thickness[:, half:].sum()
+    assert abs(low - high) <= 1e-3 * (low + high)
+    mesh = meshio.read(sorted((tmp_path / "fields").glob("*.vtu"))[0])
+    for name in ("fill", "velocity_m_s", "pressure_Pa", "density_kg_m3"):
+        assert name in mesh.cell_data
+    assert len(list((tmp_path / "plots").glob("fill_*.png"))) >= 2
+    return np.array(fills)
+
+
+def test_ribbed_plate_fills_the_ribs(tmp_path):
+    """Reduced grid (2 x 4 x 1 mm, about 10 s): every rib gets SMC; the one under the
+    stack fills to about 40 % of its groove, the two the front crosses to about 5 %."""
+    fills = run_ribbed_plate(tmp_path, {"grid.spacing": [2e-3, 4e-3, 1e-3]})
+    assert np.all(fills > 0.02)
+    assert fills[1] > 0.25
+    assert fills[1] > 4 * max(fills[0], fills[2])
+
+
+@pytest.mark.slow
+def test_ribbed_plate_default_grid(tmp_path):
+    """The built-in grid (1 x 4 x 1 mm, 2 - 4 cells across the ribs, about 40 s)."""
+    fills = run_ribbed_plate(tmp_path, {})
+    assert np.all(fills > 0.02)
+    assert fills[1] > 0.25
