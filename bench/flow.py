@@ -77,7 +77,6 @@ import statistics
 import sys
 import tempfile
 import time
-from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
@@ -85,6 +84,7 @@ import numpy as np
 
 import smcsim
 import smcsim.flow.solver as flow_solver
+from _common import load_average, render, timed
 from smcsim.flow.layout import Layout
 from smcsim.flow.linear import solve
 from smcsim.flow.stokes import assemble
@@ -122,13 +122,6 @@ LENGTH_MARGIN = 1.2
 # Helpers
 
 
-def load_average() -> float | None:
-    try:
-        return os.getloadavg()[0]
-    except OSError:
-        return None
-
-
 def median(values: list[float]) -> float:
     return float(statistics.median(values))
 
@@ -141,12 +134,6 @@ def relative_max_difference(a: np.ndarray, b: np.ndarray) -> float:
 def log(message: str) -> None:
     """Progress line on stderr (the tables go to stdout)."""
     print(f"  [{time.strftime('%H:%M:%S')}] {message}", file=sys.stderr, flush=True)
-
-
-def timed(function: Callable[[], object]) -> tuple[float, object]:
-    start = time.perf_counter()
-    result = function()
-    return time.perf_counter() - start, result
 
 
 # --------------------------------------------------------------------------------------
@@ -535,27 +522,6 @@ def machine_facts() -> dict:
     }
 
 
-def render(title: str, header: list[str], rows: list[list[str]]) -> None:
-    """Print a table with rich when it is installed, else as aligned plain text."""
-    try:
-        from rich.console import Console
-        from rich.table import Table
-    except ImportError:
-        widths = [max(len(r[c]) for r in [header, *rows]) for c in range(len(header))]
-        print(f"\n{title}")
-        for r in [header, ["-" * w for w in widths], *rows]:
-            print("  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)))
-        return
-    table = Table(title=title, title_justify="left")
-    for name in header:
-        table.add_column(name, overflow="fold")
-    for r in rows:
-        table.add_row(*r)
-    console = Console(width=None if os.isatty(1) else 180)
-    console.print()
-    console.print(table)
-
-
 def fmt(value: float | None, spec: str = ".2e") -> str:
     return "-" if value is None else format(value, spec)
 
@@ -608,6 +574,7 @@ def report_solve(part: dict) -> None:
             f"{next(iter(data['walls'].values()))['reference']}",
             header,
             rows,
+            width=180,
         )
     goal = part["goal"]
     print(
@@ -655,6 +622,7 @@ def report_full(part: dict) -> None:
         f"{c['compressible']}",
         ["quantity", "value"],
         rows,
+        width=180,
     )
     print(load_text(part["load_average_1min"]))
 

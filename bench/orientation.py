@@ -80,6 +80,7 @@ from fiberoripy.orientation import folgar_tucker_ode, integrate_ori_ode
 from scipy.integrate import solve_ivp
 
 import smcsim
+from _common import load_average, render, timed
 from smcsim.orientation import (
     IntegrationStats,
     closure,
@@ -134,12 +135,6 @@ def initial_states(n: int, rng: np.random.Generator) -> np.ndarray:
 
 # --------------------------------------------------------------------------------------
 # Timing helpers
-
-
-def timed(function: Callable[[], object]) -> tuple[float, object]:
-    start = time.perf_counter()
-    result = function()
-    return time.perf_counter() - start, result
 
 
 def repeat_times(function: Callable[[], object], repeats: int) -> tuple[list[float], object]:
@@ -403,14 +398,6 @@ def bench_evolve(args: argparse.Namespace, xi: float) -> dict:
 # Machine facts and output
 
 
-def load_average() -> float | None:
-    """1-minute load average (other processes compete with the parallel kernels)."""
-    try:
-        return os.getloadavg()[0]
-    except OSError:
-        return None
-
-
 def machine_facts() -> dict:
     try:
         cores_available = len(os.sched_getaffinity(0))
@@ -448,27 +435,6 @@ def machine_facts() -> dict:
 
 def goal_text(met: bool | None) -> str:
     return "n/a (not the full-size run)" if met is None else ("MET" if met else "NOT MET")
-
-
-def render(title: str, header: list[str], rows: list[list[str]]) -> None:
-    """Print a table with rich when it is installed, else as aligned plain text."""
-    try:
-        from rich.console import Console
-        from rich.table import Table
-    except ImportError:
-        widths = [max(len(r[c]) for r in [header, *rows]) for c in range(len(header))]
-        print(f"\n{title}")
-        for r in [header, ["-" * w for w in widths], *rows]:
-            print("  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)))
-        return
-    table = Table(title=title, title_justify="left")
-    for name in header:
-        table.add_column(name, overflow="fold")
-    for r in rows:
-        table.add_row(*r)
-    console = Console(width=None if os.isatty(1) else 120)
-    console.print()
-    console.print(table)
 
 
 def report(results: dict) -> None:
