@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import os
+import platform
 import time
 from collections.abc import Callable
+from pathlib import Path
 
-__all__ = ["load_average", "render", "timed"]
+__all__ = ["cores_available", "cpu_model", "load_average", "render", "timed"]
 
 
 def timed(function: Callable[[], object]) -> tuple[float, object]:
@@ -44,3 +46,22 @@ def render(title: str, header: list[str], rows: list[list[str]], width: int = 12
     console = Console(width=None if os.isatty(1) else width)
     console.print()
     console.print(table)
+
+
+def cores_available() -> int | None:
+    """CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count()
+
+
+def cpu_model() -> str | None:
+    """The CPU's model name (from /proc/cpuinfo on Linux)."""
+    model = platform.processor() or None
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return model

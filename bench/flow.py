@@ -84,7 +84,7 @@ import numpy as np
 
 import smcsim
 import smcsim.flow.solver as flow_solver
-from _common import load_average, render, timed
+from _common import cores_available, cpu_model, load_average, render, timed
 from smcsim.flow.layout import Layout
 from smcsim.flow.linear import solve
 from smcsim.flow.stokes import assemble
@@ -493,21 +493,10 @@ def bench_full(quick: bool, max_wall: float, run_dir: Path | None, compressible:
 
 
 def machine_facts() -> dict:
-    try:
-        available = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        available = os.cpu_count()
-    cpu_model = platform.processor() or None
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.exists():
-        for line in cpuinfo.read_text().splitlines():
-            if line.startswith("model name"):
-                cpu_model = line.split(":", 1)[1].strip()
-                break
     return {
         "cpu_count": os.cpu_count(),
-        "cpus_available": available,
-        "cpu_model": cpu_model,
+        "cpus_available": cores_available(),
+        "cpu_model": cpu_model(),
         "blas_threads_env": {
             key: os.environ.get(key) for key in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
         },

@@ -80,7 +80,7 @@ from fiberoripy.orientation import folgar_tucker_ode, integrate_ori_ode
 from scipy.integrate import solve_ivp
 
 import smcsim
-from _common import load_average, render, timed
+from _common import cores_available, cpu_model, load_average, render, timed
 from smcsim.orientation import (
     IntegrationStats,
     closure,
@@ -400,24 +400,13 @@ def bench_evolve(args: argparse.Namespace, xi: float) -> dict:
 
 def machine_facts() -> dict:
     try:
-        cores_available = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores_available = os.cpu_count()
-    try:
         threading_layer = numba.threading_layer()
     except ValueError:  # no parallel kernel ran yet
         threading_layer = None
-    cpu_model = platform.processor() or None
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.exists():
-        for line in cpuinfo.read_text().splitlines():
-            if line.startswith("model name"):
-                cpu_model = line.split(":", 1)[1].strip()
-                break
     return {
         "cpu_count": os.cpu_count(),
-        "cpus_available": cores_available,
-        "cpu_model": cpu_model,
+        "cpus_available": cores_available(),
+        "cpu_model": cpu_model(),
         "numba_threads": numba.get_num_threads(),
         "numba_threading_layer": threading_layer,
         "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
