@@ -225,7 +225,7 @@ class FlowSolver:
             compressibility, eos_pressure = self._compressibility(state, layout, dt)
         shear_rate = np.zeros(layout.shape)
         slip = np.zeros((nx, ny))
-        linear_friction = isinstance(self.friction, (HydrodynamicFriction, FreeSlip, NoSlip))
+        linear_friction = _is_linear(self.friction)
         if linear_friction:
             slip = np.full((nx, ny), _linear_slip(self.friction))
         side = _linear_slip(self.side_friction)
@@ -351,16 +351,16 @@ class FlowSolver:
         if self.viscous_heating and self.thermal is not None:
             extras[1] += dt * self.reference_density * viscous_heat(solution, self.thermal)
         stroke = state.stroke + speed * dt
-        volume, extras, fluid = self._settled(volume, extras, state.fluid, stroke, inflows)
+        volume, extras, fluid, geometry = self._settled(
+            volume, extras, state.fluid, stroke, inflows
+        )
         mass, heat = extras
         temperature = np.divide(
             heat, mass, out=np.full(mass.shape, self.mold_temperature), where=mass > 0
         )
         if self.thermal is not None:
-            z_lower, z_upper = self.bounds(stroke)
-            new_layout = Layout.build(self.spacing, self.z_edges, z_lower, z_upper, fluid)
             temperature = conduct(
-                temperature, mass / self.reference_density, new_layout, dt, self.thermal,
+                temperature, mass / self.reference_density, geometry, dt, self.thermal,
                 self.mold_temperature,
             )  # fmt: skip
         return replace(
@@ -380,7 +380,7 @@ class FlowSolver:
         """``state`` with its SMC moved into the open cells of the cavity at its stroke and
         every full cell marked fluid (for an initial state from stacks)."""
         extras = np.stack([state.mass, state.mass * state.temperature])
-        volume, extras, fluid = self._settled(
+        volume, extras, fluid, _ = self._settled(
             state.smc_volume, extras, state.fluid, state.stroke, None
         )
         temperature = np.divide(
@@ -393,7 +393,9 @@ class FlowSolver:
 
     def _settled(self, volume, extras, fluid, stroke, inflows):
         """Hand the SMC of cells the mold has closed or merged to the open cell of their
-        column, pass overflows on, and mark full cells fluid (fluid stays fluid). A
+        column, pass overflows on, and mark full cells fluid (fluid stays fluid). Returns
+        the volume, the extras, the fluid cells and the layout of the cavity at ``stroke``
+        (its geometry; its fluid cells are those before this step's fill). A
         compressible SMC fills its fluid cells whatever its density: their SMC volume is
         set to the open volume (the mass is what is conserved)."""
         z_lower, z_upper = self.bounds(stroke)
@@ -423,7 +425,7 @@ class FlowSolver:
         fluid = (kept | (full & (moved > 0))) & is_open
         if self.eos is not None:
             moved = np.where(fluid, layout.volume, moved)
-        return moved, carried, fluid
+        return moved, carried, fluid, layout
 
 
 def _scatter(layout: Layout, u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, ...]:
