@@ -1,0 +1,1 @@
+"""Evaluation of bundle results: curvature, mapping to meshes, contacts, separation."""

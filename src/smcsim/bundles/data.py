@@ -1,0 +1,156 @@
+"""Fiber bundles in structure-of-arrays form (thesis 5.1).
+
+Every bundle is a chain of straight segments (truss elements). All bundles share one node
+array: bundle ``b`` owns the nodes ``nodes[offsets[b]:offsets[b + 1]]`` (at least two), so
+its segments are the consecutive node pairs. Segment ``s`` joins node ``segment_start[s]``
+and ``segment_start[s] + 1``; the segments of one bundle are numbered consecutively, so
+two segments of one bundle are neighbours in the chain exactly when their numbers differ
+by one. All lengths in m, areas in m^2, moduli in Pa.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["Bundles", "equivalent_diameter"]
+
+
+def equivalent_diameter(area: ArrayLike) -> NDArray[np.float64]:
+    """Equivalent diameter ``d_e = sqrt(4 A_b / pi)`` (m) of a cross-section area (m^2)."""
+    return np.sqrt(4.0 * np.asarray(area, dtype=float) / np.pi)
+
+
+def _per_bundle(name: str, value: ArrayLike, count: int) -> NDArray[np.float64]:
+    values = np.broadcast_to(np.asarray(value, dtype=float), (count,)).copy()
+    bad = ~(np.isfinite(values) & (values > 0.0))
+    if np.any(bad):
+        raise ValueError(
+            f"Bundles.{name} = {float(values[bad][0])!r} is outside the allowed range (0, inf)"
+        )
+    return values
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Bundles:
+    """All bundles of a simulation.
+
+    Attributes:
+        nodes: (N, 3) node positions (m).
+        offsets: (B + 1,) int64, bundle ``b`` owns nodes ``offsets[b] .. offsets[b + 1] - 1``.
+        rest_length: (S,) unstretched segment lengths (m), ``S = N - B``.
+        width: (B,) cross-section width ``d_a`` (m).
+        thickness: (B,) cross-section thickness ``d_b`` (m); ``pi d_a d_b / 4 = area``.
+        area: (B,) cross-section area ``A_b`` (m^2).
+        youngs_modulus: (B,) axial Young's modulus ``E`` (Pa).
+    """
+
+    nodes: NDArray[np.float64]
+    offsets: NDArray[np.int64]
+    rest_length: NDArray[np.float64]
+    width: NDArray[np.float64]
+    thickness: NDArray[np.float64]
+    area: NDArray[np.float64]
+    youngs_modulus: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        nodes = np.ascontiguousarray(self.nodes, dtype=float)
+        if nodes.ndim != 2 or nodes.shape[1] != 3:
+            raise ValueError(f"Bundles.nodes must have shape (N, 3), got {nodes.shape}")
+        if not np.all(np.isfinite(nodes)):
+            raise ValueError("Bundles.nodes must be finite")
+        offsets = np.ascontiguousarray(self.offsets, dtype=np.int64)
+        if offsets.ndim != 1 or offsets.size < 1 or offsets[0] != 0 or offsets[-1] != len(nodes):
+            raise ValueError(
+                f"Bundles.offsets must run from 0 to the node count {len(nodes)}, got "
+                f"{offsets[:1].tolist()} .. {offsets[-1:].tolist()}"
+            )
+        counts = np.diff(offsets)
+        if np.any(counts < 2):
+            first = int(np.flatnonzero(counts < 2)[0])
+            raise ValueError(
+                f"Bundles.offsets gives bundle {first} {int(counts[first])} nodes; "
+                "the allowed range is >= 2"
+            )
+        count = offsets.size - 1
+        segments = len(nodes) - count
+        rest = np.ascontiguousarray(self.rest_length, dtype=float)
+        if rest.shape != (segments,):
+            raise ValueError(
+                f"Bundles.rest_length must have shape ({segments},), got {rest.shape}"
+            )
+        if segments:
+            _per_bundle("rest_length", rest, segments)
+        object.__setattr__(self, "nodes", nodes)
+        object.__setattr__(self, "offsets", offsets)
+        object.__setattr__(self, "rest_length", rest)
+        for name in ("width", "thickness", "area", "youngs_modulus"):
+            object.__setattr__(self, name, _per_bundle(name, getattr(self, name), count))
+
+    @property
+    def bundle_count(self) -> int:
+        return self.offsets.size - 1
+
+    @property
+    def node_count(self) -> int:
+        return len(self.nodes)
+
+    @property
+    def segment_count(self) -> int:
+        return len(self.nodes) - self.bundle_count
+
+    @property
+    def segment_start(self) -> NDArray[np.int64]:
+        """(S,) first node of each segment; its second node is the next one."""
+        last = np.zeros(self.node_count, dtype=bool)
+        last[self.offsets[1:] - 1] = True
+        return np.flatnonzero(~last).astype(np.int64)
+
+    @property
+    def segment_bundle(self) -> NDArray[np.int64]:
+        """(S,) bundle of each segment."""
+        return np.repeat(np.arange(self.bundle_count, dtype=np.int64), np.diff(self.offsets) - 1)
+
+    @property
+    def node_bundle(self) -> NDArray[np.int64]:
+        """(N,) bundle of each node."""
+        return np.repeat(np.arange(self.bundle_count, dtype=np.int64), np.diff(self.offsets))
+
+    @property
+    def equivalent_diameter(self) -> NDArray[np.float64]:
+        """(B,) ``d_e = sqrt(4 A_b / pi)`` (m)."""
+        return equivalent_diameter(self.area)
+
+    def segment_vectors(self, nodes: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """(S, 3) vectors from the first to the second node of each segment (m)."""
+        nodes = self.nodes if nodes is None else nodes
+        start = self.segment_start
+        return nodes[start + 1] - nodes[start]
+
+    def segment_lengths(self, nodes: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """(S,) current segment lengths (m)."""
+        return np.linalg.norm(self.segment_vectors(nodes), axis=1)
+
+    def bundle_lengths(self, nodes: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """(B,) current bundle lengths (m), the sums of their segment lengths."""
+        return np.bincount(
+            self.segment_bundle, self.segment_lengths(nodes), minlength=self.bundle_count
+        )
+
+    def volume(self) -> float:
+        """Total fiber volume ``sum A_b l_s`` (m^3) at the rest lengths."""
+        return float(np.sum(self.area[self.segment_bundle] * self.rest_length))
+
+    def with_nodes(self, nodes: ArrayLike) -> Bundles:
+        """The same bundles with other node positions."""
+        return Bundles(
+            nodes=np.asarray(nodes, dtype=float),
+            offsets=self.offsets,
+            rest_length=self.rest_length,
+            width=self.width,
+            thickness=self.thickness,
+            area=self.area,
+            youngs_modulus=self.youngs_modulus,
+        )
