@@ -387,6 +387,61 @@ def run(
 
 
 @app.command()
+def bundles(
+    case: Annotated[str, typer.Argument(help="Case file (TOML) or built-in case name.")],
+    out: Annotated[Path, typer.Option(help="Results folder.")] = Path("results/bundles"),
+    restart: Annotated[
+        bool, typer.Option("--restart", help="Continue from the newest checkpoint in OUT.")
+    ] = False,
+) -> None:
+    """Direct Bundle Simulation in a prescribed flow: history.csv, bundles.pvd + VTP,
+    mapped fields, plots, checkpoints."""
+    from smcsim.io.schema import BundleCase
+    from smcsim.simulation.bundles import BundleRunError, run_bundle_case
+
+    try:
+        loaded = load_case(case)
+    except CaseError as error:
+        _fail(str(error))
+    if not isinstance(loaded, BundleCase):
+        _fail(f"{case!r} is a {loaded.solver!r} case; smcsim bundles needs a bundles case")
+    base = Path(case).parent if Path(case).is_file() else None
+    with Progress(
+        TextColumn(loaded.name), BarColumn(), TextColumn("t = {task.fields[time]:.3f} s"),
+        TextColumn("{task.fields[pairs]} contact pairs"), TimeRemainingColumn(),
+        console=console, transient=True,
+    ) as progress:  # fmt: skip
+        task = progress.add_task(loaded.name, total=loaded.run.end_time, time=0.0, pairs=0)
+        last_update = [0.0]
+
+        def report(values: dict) -> None:
+            now = perf_counter()
+            if now - last_update[0] > 0.1:
+                last_update[0] = now
+                progress.update(task, completed=values["time"], time=values["time"],
+                                pairs=values["contact_pairs"])  # fmt: skip
+
+        try:
+            result = run_bundle_case(loaded, out, restart=restart, base=base, progress=report)
+        except (BundleRunError, FileNotFoundError, ValueError) as error:
+            progress.stop()
+            _fail(str(error))
+    summary = result.summary
+    table = Table(title=f"bundles: {loaded.name}")
+    for column in ("bundles", "segments", "steps", "A_xx", "A_yy", "contacts/segment",
+                   "length drift", "wall (s)"):  # fmt: skip
+        table.add_column(column, justify="right")
+    A = summary["final_orientation"]
+    table.add_row(
+        str(summary["bundle_count"]), str(summary["segment_count"]), str(summary["steps"]),
+        f"{A[0][0]:.3f}", f"{A[1][1]:.3f}", f"{summary['mean_contacts_per_segment']:.2f}",
+        f"{summary['max_length_drift']:.1e}", f"{summary['wall_time_s']:.1f}",
+    )  # fmt: skip
+    console.print(table)
+    console.print(f"results written to [bold]{out}[/] (open bundles.pvd in ParaView)")
+
+
+@app.command()
 def cases() -> None:
     """List the built-in cases."""
     table = Table(title="built-in cases")

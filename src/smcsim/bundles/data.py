@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Bundles", "equivalent_diameter"]
+__all__ = ["Bundles", "concatenate", "equivalent_diameter", "straight_bundle"]
 
 
 def equivalent_diameter(area: ArrayLike) -> NDArray[np.float64]:
@@ -78,9 +78,7 @@ class Bundles:
         segments = len(nodes) - count
         rest = np.ascontiguousarray(self.rest_length, dtype=float)
         if rest.shape != (segments,):
-            raise ValueError(
-                f"Bundles.rest_length must have shape ({segments},), got {rest.shape}"
-            )
+            raise ValueError(f"Bundles.rest_length must have shape ({segments},), got {rest.shape}")
         if segments:
             _per_bundle("rest_length", rest, segments)
         object.__setattr__(self, "nodes", nodes)
@@ -154,3 +152,55 @@ class Bundles:
             area=self.area,
             youngs_modulus=self.youngs_modulus,
         )
+
+
+def concatenate(parts: list[Bundles]) -> Bundles:
+    """One :class:`Bundles` holding the bundles of ``parts`` in order."""
+    if not parts:
+        raise ValueError("concatenate needs at least one Bundles")
+    node_counts = np.concatenate([np.diff(part.offsets) for part in parts])
+    offsets = np.zeros(node_counts.size + 1, dtype=np.int64)
+    np.cumsum(node_counts, out=offsets[1:])
+    return Bundles(
+        nodes=np.concatenate([part.nodes for part in parts]),
+        offsets=offsets,
+        rest_length=np.concatenate([part.rest_length for part in parts]),
+        width=np.concatenate([part.width for part in parts]),
+        thickness=np.concatenate([part.thickness for part in parts]),
+        area=np.concatenate([part.area for part in parts]),
+        youngs_modulus=np.concatenate([part.youngs_modulus for part in parts]),
+    )
+
+
+def straight_bundle(
+    center: ArrayLike,
+    direction: ArrayLike,
+    *,
+    length: float,
+    elements: int,
+    area: float,
+    width: float | None = None,
+    youngs_modulus: float = 72.0e9,
+) -> Bundles:
+    """One straight bundle of ``elements`` equal segments, centred at ``center`` (m) along
+    ``direction``; ``width`` defaults to the equivalent diameter (a round bundle)."""
+    direction = np.asarray(direction, dtype=float)
+    norm = float(np.linalg.norm(direction))
+    if direction.shape != (3,) or not norm > 0.0:
+        raise ValueError(f"direction = {direction.tolist()!r} must be a non-zero 3-vector")
+    if isinstance(elements, bool) or int(elements) != elements or elements < 1:
+        raise ValueError(f"elements = {elements!r} is outside the allowed range [1, inf)")
+    length = float(_per_bundle("length", length, 1)[0])
+    area = float(_per_bundle("area", area, 1)[0])
+    width = float(equivalent_diameter(area)) if width is None else float(width)
+    steps = np.linspace(-0.5 * length, 0.5 * length, int(elements) + 1)
+    nodes = np.asarray(center, dtype=float) + steps[:, None] * (direction / norm)
+    return Bundles(
+        nodes=nodes,
+        offsets=np.array([0, len(nodes)]),
+        rest_length=np.full(int(elements), length / int(elements)),
+        width=[width],
+        thickness=[4.0 * area / (np.pi * width)],
+        area=[area],
+        youngs_modulus=[youngs_modulus],
+    )

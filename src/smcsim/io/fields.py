@@ -33,11 +33,14 @@ import numpy as np
 from smcsim.io.writers import atomic_write_text
 
 __all__ = [
+    "GridSeries",
     "PvdCollection",
     "PvdDataset",
     "atomic_output_path",
+    "read_grid_series",
     "write_grid_vtu",
     "write_polylines_vtp",
+    "write_segments_vtp",
 ]
 
 _BYTE_ORDER = "LittleEndian" if sys.byteorder == "little" else "BigEndian"
@@ -454,3 +457,144 @@ def write_polylines_vtp(
     ET.indent(root)
     text = '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
     return atomic_write_text(path, text)
+
+
+def write_segments_vtp(
+    path: str | Path,
+    points: np.ndarray,
+    segments: np.ndarray,
+    point_data: Mapping[str, np.ndarray] | None = None,
+    cell_data: Mapping[str, np.ndarray] | None = None,
+) -> Path:
+    """Write line segments that share points (the segments of fiber bundles) as a VTP file.
+
+    Every segment is one two-point line cell, so per-segment fields (orientation,
+    contacts) are cell data and per-node fields (curvature, displacement) point data;
+    ParaView's "Tube" filter draws the bundles.
+
+    Args:
+        path: the ``.vtp`` file to write.
+        points: ``(n, 3)`` node coordinates [m].
+        segments: ``(s, 2)`` point numbers of each segment.
+        point_data: fields per point, ``(n,)``, ``(n, 3)`` or ``(n, 3, 3)``.
+        cell_data: fields per segment, ``(s,)``, ``(s, 3)`` or ``(s, 3, 3)``.
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        ValueError: a wrong shape or a segment that names a point that does not exist.
+    """
+    points = np.ascontiguousarray(points, dtype=float)
+    segments = np.ascontiguousarray(segments, dtype=np.int64)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"points has shape {points.shape}; expected (n, 3)")
+    if segments.ndim != 2 or segments.shape[1] != 2:
+        raise ValueError(f"segments has shape {segments.shape}; expected (s, 2)")
+    if segments.size and (segments.min() < 0 or segments.max() >= len(points)):
+        raise ValueError(f"segments must name points 0 .. {len(points) - 1}")
+    point_fields = {
+        name: _components(f"point_data[{name!r}]", values, len(points))
+        for name, values in (point_data or {}).items()
+    }
+    line_fields = {
+        name: _components(f"cell_data[{name!r}]", values, len(segments))
+        for name, values in (cell_data or {}).items()
+    }
+    root = ET.Element(
+        "VTKFile", type="PolyData", version="1.0", byte_order=_BYTE_ORDER, header_type="UInt64"
+    )
+    piece = ET.SubElement(
+        ET.SubElement(root, "PolyData"),
+        "Piece",
+        NumberOfPoints=str(len(points)),
+        NumberOfVerts="0",
+        NumberOfLines=str(len(segments)),
+        NumberOfStrips="0",
+        NumberOfPolys="0",
+    )
+    if point_fields:
+        point_element = ET.SubElement(piece, "PointData")
+        for name, values in point_fields.items():
+            _binary_data_array(point_element, values, name)
+    if line_fields:
+        cell_element = ET.SubElement(piece, "CellData")
+        for name, values in line_fields.items():
+            _binary_data_array(cell_element, values, name)
+    _binary_data_array(ET.SubElement(piece, "Points"), points, None)
+    line_element = ET.SubElement(piece, "Lines")
+    _binary_data_array(line_element, segments.reshape(-1), "connectivity")
+    offsets = np.arange(2, 2 * len(segments) + 1, 2, dtype=np.int64)
+    _binary_data_array(line_element, offsets, "offsets")
+    ET.indent(root)
+    text = '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+    return atomic_write_text(path, text)
+
+
+@dataclass(frozen=True)
+class GridSeries:
+    """Cell fields of a grid VTU series read back: ``times`` (T,) s, the grid ``origin``,
+    ``spacing`` (m) and ``shape``, and ``fields[name]`` (T, nx, ny, nz, ...) with the cells
+    missing from a file (masked on writing) set to 0 and ``present`` (T, nx, ny, nz)."""
+
+    times: np.ndarray
+    origin: tuple[float, float, float]
+    spacing: tuple[float, float, float]
+    shape: tuple[int, int, int]
+    present: np.ndarray
+    fields: dict[str, np.ndarray]
+
+
+def read_grid_series(pvd_path: str | Path) -> GridSeries:
+    """Read a PVD collection of :func:`write_grid_vtu` files (e.g. a flow run's
+    ``fields.pvd``) back onto one Cartesian grid, the bounding box of all written cells.
+
+    Raises:
+        ValueError: the collection is empty, a file is missing or its cells are not
+            hexahedra of one common spacing.
+    """
+    pvd_path = Path(pvd_path)
+    if not pvd_path.is_file():
+        raise ValueError(f"velocity field collection {pvd_path} does not exist")
+    entries = [
+        (float(item.get("timestep")), pvd_path.parent / item.get("file"))
+        for item in ET.parse(pvd_path).getroot().iter("DataSet")
+    ]
+    if not entries:
+        raise ValueError(f"{pvd_path} lists no data sets")
+    meshes = []
+    for time, file in entries:
+        if not file.is_file():
+            raise ValueError(f"{pvd_path} names {file}, which does not exist")
+        mesh = meshio.read(file)
+        if len(mesh.cells) != 1 or mesh.cells[0].type != "hexahedron":
+            raise ValueError(f"{file} is not a grid of hexahedra")
+        meshes.append((time, mesh))
+    corners = [mesh.points[mesh.cells[0].data] for _, mesh in meshes]
+    spacing = corners[0][0, 6] - corners[0][0, 0]
+    low = np.min([c[:, 0].min(axis=0) for c in corners], axis=0)
+    high = np.max([c[:, 6].max(axis=0) for c in corners], axis=0)
+    shape = tuple(int(v) for v in np.rint((high - low) / spacing))
+    times = np.array([time for time, _ in meshes])
+    present = np.zeros((len(meshes), *shape), dtype=bool)
+    fields: dict[str, np.ndarray] = {}
+    for frame, ((_, mesh), corner) in enumerate(zip(meshes, corners, strict=True)):
+        if not np.allclose(corner[:, 6] - corner[:, 0], spacing, rtol=1e-6, atol=0.0):
+            raise ValueError(f"{entries[frame][1]}: cells of different sizes")
+        index = np.rint((corner[:, 0] - low) / spacing).astype(np.int64)
+        flat = np.ravel_multi_index(index.T, shape)
+        present[frame].reshape(-1)[flat] = True
+        for name, blocks in mesh.cell_data.items():
+            values = np.asarray(blocks[0], dtype=float)
+            if name not in fields:
+                fields[name] = np.zeros((len(meshes), int(np.prod(shape)), *values.shape[1:]))
+            fields[name][frame, flat] = values
+    fields = {name: v.reshape(len(meshes), *shape, *v.shape[2:]) for name, v in fields.items()}
+    return GridSeries(
+        times=times,
+        origin=tuple(float(v) for v in low),
+        spacing=tuple(float(v) for v in spacing),
+        shape=shape,
+        present=present,
+        fields=fields,
+    )

@@ -15,10 +15,15 @@ import numpy as np
 from smcsim.io.writers import atomic_write_bytes
 
 __all__ = [
+    "plot_bundle_history",
+    "plot_bundles_top_view",
+    "plot_fill_top_view",
     "plot_orientation_comparison",
     "plot_orientation_history",
+    "plot_press_history",
     "plot_rheometer_history",
     "plot_rheometer_sweep",
+    "plot_top_maps",
     "plot_trouton_ratio",
 ]
 
@@ -189,5 +194,77 @@ def plot_press_history(
     bottom.set(xlabel="time (s)", ylabel="gap (mm)")
     for axes in (top, bottom):
         axes.grid(alpha=0.3)
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def plot_bundles_top_view(
+    path: str | Path, starts: np.ndarray, ends: np.ndarray, *, title: str
+) -> Path:
+    """Top view of bundle segments (``starts``, ``ends`` (S, 3) m), coloured by the in-plane
+    angle of each segment to the x axis (0 to 90 degrees; 0: along x)."""
+    from matplotlib.collections import LineCollection
+
+    vector = ends - starts
+    angle = np.degrees(np.arctan2(np.abs(vector[:, 1]), np.abs(vector[:, 0])))
+    lines = np.stack([starts[:, :2], ends[:, :2]], axis=1) * 1e3
+    figure, axes = plt.subplots(figsize=(6.4, 4.8))
+    collection = LineCollection(lines, array=angle, cmap="coolwarm", linewidths=0.8)
+    collection.set_clim(0.0, 90.0)
+    axes.add_collection(collection)
+    if len(lines):
+        low, high = lines.reshape(-1, 2).min(axis=0), lines.reshape(-1, 2).max(axis=0)
+        pad = 0.03 * max(float(np.max(high - low)), 1e-6)
+        axes.set_xlim(low[0] - pad, high[0] + pad)
+        axes.set_ylim(low[1] - pad, high[1] + pad)
+    axes.set_aspect("equal")
+    figure.colorbar(collection, ax=axes, label="angle to x (degrees)")
+    axes.set(xlabel="x (mm)", ylabel="y (mm)", title=title)
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def plot_top_maps(
+    path: str | Path, origin, spacing, maps: Mapping[str, np.ndarray], *, title: str
+) -> Path:
+    """Side-by-side top-view maps (each (nx, ny)) on the grid's (x, y) extent."""
+    x0, y0 = origin[0], origin[1]
+    count = len(maps)
+    figure, axes_list = plt.subplots(1, count, figsize=(4.2 * count, 3.8), squeeze=False)
+    for axes, (label, values) in zip(axes_list[0], maps.items(), strict=True):
+        nx, ny = values.shape
+        extent = [x0 * 1e3, (x0 + nx * spacing[0]) * 1e3, y0 * 1e3, (y0 + ny * spacing[1]) * 1e3]
+        image = axes.imshow(
+            values.T, origin="lower", extent=extent, cmap="viridis", aspect="equal",
+            interpolation="nearest",
+        )  # fmt: skip
+        figure.colorbar(image, ax=axes, label=label, shrink=0.8)
+        axes.set(xlabel="x (mm)", ylabel="y (mm)")
+    figure.suptitle(title)
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def plot_bundle_history(
+    path: str | Path,
+    time: np.ndarray,
+    orientation: np.ndarray,
+    *,
+    title: str,
+    reference: np.ndarray | None = None,
+    reference_label: str = "macro model",
+) -> Path:
+    """Global orientation components A11, A22, A33 of the bundles over time (s), with an
+    optional reference (n, 3, 3) at the same times (dashed)."""
+    figure, axes = plt.subplots(figsize=(6.4, 4.2))
+    for (name, i, j), color in zip(_COMPONENTS[:3], ("C0", "C1", "C2"), strict=True):
+        axes.plot(time, orientation[:, i, j], color=color, label=f"{name} bundles")
+        if reference is not None:
+            axes.plot(
+                time, reference[:, i, j], "--", color=color, label=f"{name} {reference_label}"
+            )
+    axes.set(xlabel="time (s)", ylabel="orientation tensor component", title=title)
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize="small", ncols=2)
     figure.tight_layout()
     return _save(figure, path)

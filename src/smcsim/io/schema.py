@@ -471,10 +471,165 @@ class CavityFlowCase(_Frozen):
         return self
 
 
+# ---------------------------------------------------------------------------------------
+# Direct Bundle Simulation driven by a prescribed flow (solver = "bundles")
+
+BUNDLE_FLOWS = ("simple_shear", "planar_elongation", "uniaxial_elongation", "squeeze", "grid")
+
+
+class BundleFlowConfig(_Frozen):
+    """The driving flow: ``kind`` (simple_shear, planar_elongation, uniaxial_elongation,
+    squeeze, grid), ``rate`` (1/s, shear or elongation), paste ``viscosity`` (Pa s),
+    ``center`` (m); squeeze: ``initial_gap`` (m), ``speed`` (m/s), ``mode`` (planar,
+    radial), ``slip``; grid: ``path`` to a flow run's ``fields.pvd``."""
+
+    kind: Literal["simple_shear", "planar_elongation", "uniaxial_elongation", "squeeze", "grid"] = (
+        "simple_shear"
+    )
+    rate: Annotated[float, Field(allow_inf_nan=False)] = 1.0
+    viscosity: PositiveFloat = 1.0e5
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    initial_gap: PositiveFloat = 5.0e-3
+    speed: PositiveFloat = 1.667e-3
+    mode: Literal["planar", "radial"] = "planar"
+    slip: bool = True
+    path: str | None = None
+
+    @model_validator(mode="after")
+    def _grid_has_path(self) -> BundleFlowConfig:
+        if self.kind == "grid" and not self.path:
+            raise ValueError("flow.kind = 'grid' needs flow.path (a fields.pvd file)")
+        return self
+
+
+class _BundleShape(_Frozen):
+    length: PositiveFloat = 0.025
+    elements: Annotated[int, Field(ge=1, le=1000)] = 10
+    area: PositiveFloat = 3.14159e-8
+    width: PositiveFloat | None = None
+    youngs_modulus: PositiveFloat = 72.0e9
+
+
+class BundleLineConfig(_BundleShape):
+    """One straight bundle: ``center`` (m), in-plane ``angle`` (degrees from x towards y)
+    or a ``direction`` vector, nominal ``length`` (m) in ``elements`` segments, area
+    (m^2), width (m; default the equivalent diameter), Young's modulus (Pa)."""
+
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    angle: Annotated[float, Field(allow_inf_nan=False)] | None = None
+    direction: tuple[float, float, float] | None = None
+
+    @model_validator(mode="after")
+    def _one_direction(self) -> BundleLineConfig:
+        if (self.angle is None) == (self.direction is None):
+            raise ValueError("give either angle (degrees) or direction (a vector)")
+        if self.direction is not None and not np.linalg.norm(self.direction) > 0.0:
+            raise ValueError("direction must be a non-zero vector")
+        return self
+
+
+class BundleStackConfig(_BundleShape):
+    """A stack box filled with generated bundles (thesis 5.1.2): ``origin``, ``size`` (m),
+    target ``volume_fraction``, ``initial_orientation`` (a state name)."""
+
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    size: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.05, 0.05, 0.005)
+    volume_fraction: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.01
+    initial_orientation: str = "planar_isotropic"
+
+    @field_validator("initial_orientation")
+    @classmethod
+    def _known_state(cls, value: str) -> str:
+        initial_state(value)
+        return value
+
+
+class InteractionConfig(_Frozen):
+    """Bundle-bundle interaction (thesis 5.23 - 5.41): ``enabled``, penalty ``stiffness``
+    (N/m), Coulomb ``friction``, ``lubrication``, ``gap_star0`` (G0*), lubrication
+    ``interaction_range`` (multiple of the thickness)."""
+
+    enabled: bool = True
+    stiffness: PositiveFloat | None = None
+    friction: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] | None = None
+    lubrication: bool = True
+    gap_star0: PositiveFloat | None = None
+    interaction_range: PositiveFloat | None = None
+
+
+class BundleRunConfig(_Frozen):
+    """``end_time`` (s), largest step ``max_step`` (s), ``courant`` (a node moves at most
+    that fraction of the bundle thickness per step), ``output_interval`` (s), generation
+    ``seed``, ``inextensible`` bundles, drag ``resistance`` law, checkpoint interval
+    (steps), ``max_steps``."""
+
+    end_time: PositiveFloat = 1.0
+    max_step: PositiveFloat = 1.0e-3
+    courant: Annotated[float, Field(gt=0.0, le=1.0)] = 0.25
+    output_interval: PositiveFloat = 0.1
+    seed: Annotated[int, Field(ge=0)] = 1
+    inextensible: bool = False
+    resistance: str = "tirado"
+    checkpoint_interval: Annotated[int, Field(ge=1)] = 200
+    max_steps: Annotated[int, Field(ge=1)] = 1_000_000
+
+
+class MappingConfig(_Frozen):
+    """Evaluation grid of the mapped fields: cell ``spacing`` (m) over the bundles'
+    bounding box (none: no mapping), fiber-matrix separation ``threshold`` (volume
+    fraction)."""
+
+    spacing: tuple[PositiveFloat, PositiveFloat, PositiveFloat] | None = None
+    threshold: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.01
+
+
+class MacroComparisonConfig(_Frozen):
+    """Compare the bundles' global orientation tensor with ``orientation.evolve`` in the
+    same (homogeneous) flow: ``model``, ``closure`` and the aspect ratio ``rp`` (the
+    equivalent aspect ratio follows from ``equivalent``)."""
+
+    enabled: bool = False
+    model: str = "jeffery"
+    closure: str = "ibof"
+    aspect_ratio: PositiveFloat = 72.9
+    equivalent: Literal["cox", "zhang", "none"] = "cox"
+
+    @field_validator("model")
+    @classmethod
+    def _model(cls, value: str) -> str:
+        return _check_model(value)
+
+    @field_validator("closure")
+    @classmethod
+    def _closure(cls, value: str) -> str:
+        return _check_closure(value)
+
+
+class BundleCase(_Frozen):
+    """A Direct Bundle Simulation in a prescribed flow (``solver = "bundles"``)."""
+
+    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")] = "bundles"
+    solver: Literal["bundles"] = "bundles"
+    flow: BundleFlowConfig = Field(default_factory=BundleFlowConfig)
+    line: list[BundleLineConfig] = Field(default_factory=list)
+    stack: list[BundleStackConfig] = Field(default_factory=list)
+    interaction: InteractionConfig = Field(default_factory=InteractionConfig)
+    run: BundleRunConfig = Field(default_factory=BundleRunConfig)
+    mapping: MappingConfig = Field(default_factory=MappingConfig)
+    macro: MacroComparisonConfig = Field(default_factory=MacroComparisonConfig)
+
+    @model_validator(mode="after")
+    def _has_bundles(self) -> BundleCase:
+        if not self.line and not self.stack:
+            raise ValueError("give at least one [[line]] bundle or one [[stack]] of bundles")
+        return self
+
+
 _SOLVERS: dict[str, type[_Frozen]] = {
     "orientation": OrientationCase,
     "rheometer": RheometerCase,
     "flow": CavityFlowCase,
+    "bundles": BundleCase,
 }
 
 
@@ -508,7 +663,7 @@ def _format_errors(error: ValidationError, model: type[BaseModel], source: str) 
 
 def parse_case(
     data: dict[str, Any], *, source: str = "<dict>"
-) -> OrientationCase | RheometerCase | CavityFlowCase:
+) -> OrientationCase | RheometerCase | CavityFlowCase | BundleCase:
     """Validate a case dictionary (as read from TOML) into its frozen model."""
     solver = data.get("solver", "orientation")
     if solver not in _SOLVERS:

@@ -1,0 +1,190 @@
+"""Overdamped bundle chains: implicit truss axis and the length constraint (physics.md 5.5).
+
+Without inertia every node is in force balance at every step,
+``D_n (u_n - v_n) + F_truss,n + F_n = 0`` (drag of :mod:`smcsim.bundles.drag`, truss force,
+contact and wall forces ``F_n``). A truss element ``s`` between nodes ``a, b`` (direction
+``p_s`` from ``a`` to ``b``, length ``|x_b - x_a|``, rest length ``l0_s``) carries the axial
+force ``T_s = E A / l0_s (|x_b - x_a| - l0_s)``, pulling ``a`` by ``+T_s p_s`` and ``b`` by
+``-T_s p_s``. [smcsim choice] It is taken at the end of the step, linearised about the
+current positions (backward Euler, unconditionally stable, ``x_new = x + dt v``):
+``T_s(x_new) ~ T_s + k_s p_s . (v_b - v_a)``, ``k_s = dt E A / l0_s``. Each chain is one
+block-tridiagonal system with 3 x 3 blocks,
+
+    (D_a + sum k_s p_s p_s) v_a - k_s p_s p_s v_b = D_a u_a + F_a + sum (+-T_s p_s),
+
+symmetric positive definite (the drag ``D_n`` is), solved by block elimination per chain,
+chains in parallel. The step is limited by the flow, not by the truss stiffness.
+
+:func:`enforce_lengths` optionally restores every segment to its rest length afterwards
+(inextensible bundles): Gauss-Seidel sweeps along each chain, alternately forwards and
+backwards, move both nodes of a segment along its axis by half its length error, until the
+largest relative error is below a tolerance. Lengths in m, forces in N, velocities in m/s.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from smcsim._parallel import batch_threads
+
+__all__ = ["axial_forces", "enforce_lengths", "solve_chains"]
+
+
+@numba.njit(cache=True)
+def _inverse3(m):
+    a, b, c = m[0, 0], m[0, 1], m[0, 2]
+    d, e, f = m[1, 0], m[1, 1], m[1, 2]
+    g, h, i = m[2, 0], m[2, 1], m[2, 2]
+    co00 = e * i - f * h
+    co01 = f * g - d * i
+    co02 = d * h - e * g
+    det = a * co00 + b * co01 + c * co02
+    out = np.empty((3, 3))
+    out[0, 0] = co00 / det
+    out[1, 0] = co01 / det
+    out[2, 0] = co02 / det
+    out[0, 1] = (c * h - b * i) / det
+    out[1, 1] = (a * i - c * g) / det
+    out[2, 1] = (b * g - a * h) / det
+    out[0, 2] = (b * f - c * e) / det
+    out[1, 2] = (c * d - a * f) / det
+    out[2, 2] = (a * e - b * d) / det
+    return out
+
+
+@numba.njit(parallel=True, cache=True)
+def _solve_chains(offsets, nodes, drag, rhs, rest_length, axial, dt):
+    velocities = np.zeros_like(nodes)
+    bundles = offsets.size - 1
+    for bundle in numba.prange(bundles):
+        first = offsets[bundle]
+        count = offsets[bundle + 1] - first
+        diag = drag[first : first + count].copy()
+        right = rhs[first : first + count].copy()
+        upper = np.zeros((count - 1, 3, 3))
+        for m in range(count - 1):
+            segment = first + m - bundle
+            e = nodes[first + m + 1] - nodes[first + m]
+            length = np.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2)
+            p = e / length
+            modulus = axial[bundle] / rest_length[segment]
+            tension = modulus * (length - rest_length[segment])
+            k = dt * modulus
+            for a in range(3):
+                right[m, a] += tension * p[a]
+                right[m + 1, a] -= tension * p[a]
+                for b in range(3):
+                    kpp = k * p[a] * p[b]
+                    diag[m, a, b] += kpp
+                    diag[m + 1, a, b] += kpp
+                    upper[m, a, b] = -kpp
+        # block elimination: X_m = B'_m^-1 U_m, z_m = B'_m^-1 (r_m - U_{m-1}^T z_{m-1})
+        factors = np.zeros((count, 3, 3))
+        z = np.zeros((count, 3))
+        for m in range(count):
+            block = diag[m].copy()
+            r = right[m].copy()
+            if m > 0:
+                block -= upper[m - 1].T @ factors[m - 1]
+                r -= upper[m - 1].T @ z[m - 1]
+            inverse = _inverse3(block)
+            z[m] = inverse @ r
+            if m < count - 1:
+                factors[m] = inverse @ upper[m]
+        velocities[first + count - 1] = z[count - 1]
+        for m in range(count - 2, -1, -1):
+            velocities[first + m] = z[m] - factors[m] @ velocities[first + m + 1]
+    return velocities
+
+
+def solve_chains(
+    offsets: NDArray[np.int64],
+    nodes: NDArray[np.float64],
+    drag: NDArray[np.float64],
+    rhs: NDArray[np.float64],
+    rest_length: NDArray[np.float64],
+    axial_stiffness: NDArray[np.float64],
+    dt: float,
+) -> NDArray[np.float64]:
+    """Node velocities (N, 3) (m/s) of the force balance with the implicit truss.
+
+    Args:
+        offsets: (B + 1,) bundle node offsets.
+        nodes: (N, 3) positions at the start of the step (m).
+        drag: (N, 3, 3) node drag matrices ``D_n`` (N s/m), symmetric positive definite.
+        rhs: (N, 3) ``D_n u_n + F_n``: drag towards the fluid velocity plus the other
+            node forces (N).
+        rest_length: (S,) segment rest lengths (m).
+        axial_stiffness: (B,) ``E A`` of each bundle (N).
+        dt: step (s, > 0).
+    """
+    if not dt > 0.0:
+        raise ValueError(f"dt = {dt!r} is outside the allowed range (0, inf)")
+    with batch_threads(len(nodes)):
+        return _solve_chains(
+            np.ascontiguousarray(offsets, dtype=np.int64),
+            np.ascontiguousarray(nodes, dtype=float),
+            np.ascontiguousarray(drag, dtype=float),
+            np.ascontiguousarray(rhs, dtype=float),
+            np.ascontiguousarray(rest_length, dtype=float),
+            np.ascontiguousarray(axial_stiffness, dtype=float),
+            float(dt),
+        )
+
+
+def axial_forces(
+    segment_lengths: NDArray[np.float64],
+    rest_length: NDArray[np.float64],
+    segment_axial_stiffness: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Truss forces ``T_s = E A (l_s - l0_s) / l0_s`` (N), (S,); positive in tension."""
+    return segment_axial_stiffness * (segment_lengths - rest_length) / rest_length
+
+
+@numba.njit(parallel=True, cache=True)
+def _enforce_lengths(offsets, nodes, rest_length, tolerance, sweeps):
+    bundles = offsets.size - 1
+    worst = np.zeros(bundles)
+    for bundle in numba.prange(bundles):
+        first = offsets[bundle]
+        count = offsets[bundle + 1] - first
+        for sweep in range(sweeps):
+            largest = 0.0
+            for step in range(count - 1):
+                m = step if sweep % 2 == 0 else count - 2 - step
+                segment = first + m - bundle
+                e = nodes[first + m + 1] - nodes[first + m]
+                length = np.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2)
+                error = (length - rest_length[segment]) / rest_length[segment]
+                largest = max(largest, abs(error))
+                shift = 0.5 * (length - rest_length[segment]) / length
+                for a in range(3):
+                    nodes[first + m, a] += shift * e[a]
+                    nodes[first + m + 1, a] -= shift * e[a]
+            worst[bundle] = largest
+            if largest <= tolerance:
+                break
+    return worst
+
+
+def enforce_lengths(
+    offsets: NDArray[np.int64],
+    nodes: NDArray[np.float64],
+    rest_length: NDArray[np.float64],
+    *,
+    tolerance: float = 1e-9,
+    sweeps: int = 400,
+) -> float:
+    """Move nodes in place so that every segment has its rest length (to ``tolerance``,
+    relative); returns the largest relative length error found in the last sweep."""
+    with batch_threads(len(nodes)):
+        worst = _enforce_lengths(
+            np.ascontiguousarray(offsets, dtype=np.int64),
+            nodes,
+            np.ascontiguousarray(rest_length, dtype=float),
+            float(tolerance),
+            int(sweeps),
+        )
+    return float(worst.max()) if worst.size else 0.0

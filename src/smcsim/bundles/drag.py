@@ -1,0 +1,320 @@
+"""Bundle-matrix interaction: drag of cylinder segments and the grid coupling (thesis 5.3).
+
+Hydrodynamic force on segment ``j`` (5.18): ``f_j = 6 pi R eta [k_d dv_j + k_l |dv_j| q_j]``
+with the angle ``phi_j`` between the relative velocity ``dv_j`` and the direction ``p_j``.
+[smcsim choice] The thesis's fit of ``k_d, k_l`` (5.13, 5.14) is lost; smcsim writes the
+law as an anisotropic resistance ``f_j = 6 pi R eta K_j . dv_j``,
+``K_j = k_par p p + k_perp (I - p p)``, which is the same as
+``k_d = k_par cos^2 phi + k_perp sin^2 phi``, ``k_l = (k_perp - k_par) sin phi cos phi``
+with ``q`` pointing away from ``p`` (for ``k_perp > k_par`` the lift pushes the segment
+sideways, away from its axis). ``k_par(rp), k_perp(rp)`` are pluggable
+(:data:`RESISTANCE_LAWS`); the default is the cylinder translational friction of Tirado,
+Martinez & Garcia de la Torre (1984). ``R`` is half the equivalent diameter,
+``rp = l / (2 R)``; ``rp`` below 1 is taken as 1 (a segment shorter than thick is a
+sphere-like body, ``k = 1``).
+
+[smcsim choice] Each segment's resistance is lumped onto its two end nodes, half each, and
+each node meets the fluid velocity sampled at its own position: the node drag is
+``F_n = D_n (u_n - v_n)``, ``D_n = sum_{s at n} C_s / 2``, ``C_s = 6 pi R_s eta_n K_s``.
+A segment's total force is then (5.18) with ``dv`` the mean of its nodes' relative
+velocities; a rigid chain in a linear flow rotates affinely (Jeffery with ``re -> inf``),
+and no unresisted zig-zag mode exists (drag lumped at segment centres has one).
+
+Grid coupling (5.16, 5.17, 5.21): the fluid velocity at a point ``x_j`` is the Gaussian
+average over the cells ``i`` with fill > 1/2 whose centres lie within ``l`` of it,
+``u_j = sum_i w_ij v_i / W_j``, ``w_ij = exp(-9/2 |x_i - x_j|^2 / l^2)``,
+``W_j = sum_i w_ij``; a bundle force ``F_j`` returns to the fluid as the body force
+``f_hat_i = -(1/V_i) sum_j (w_ij / W_j) F_j`` (N/m^3), so that
+``sum_i V_i f_hat_i = -sum_j F_j`` exactly. SI units throughout.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from smcsim._parallel import batch_threads
+from smcsim._registry import Registry
+
+__all__ = [
+    "RESISTANCE_LAWS",
+    "ResistanceLaw",
+    "drag_coefficients",
+    "grid_sample",
+    "grid_spread",
+    "node_drag_matrices",
+    "resistance_law",
+]
+
+
+@dataclass(frozen=True)
+class ResistanceLaw:
+    """``k_par(rp)`` and ``k_perp(rp)``: dimensionless translational resistances of a
+    cylinder of aspect ratio ``rp`` moving along and across its axis, relative to the
+    Stokes drag ``6 pi R eta`` of a sphere of its radius."""
+
+    name: str
+    parallel: Callable[[np.ndarray], np.ndarray]
+    perpendicular: Callable[[np.ndarray], np.ndarray]
+
+
+RESISTANCE_LAWS: Registry[ResistanceLaw] = Registry("resistance law")
+
+
+def _tirado_parallel(p):
+    g = -0.207 + 0.980 / p - 0.133 / p**2
+    return 2.0 * p / (3.0 * (np.log(p) + g))
+
+
+def _tirado_perpendicular(p):
+    g = 0.839 + 0.185 / p + 0.233 / p**2
+    return 4.0 * p / (3.0 * (np.log(p) + g))
+
+
+RESISTANCE_LAWS.add("tirado", ResistanceLaw("tirado", _tirado_parallel, _tirado_perpendicular))
+
+
+def _slender_parallel(p):
+    return 2.0 * p / (3.0 * (np.log(2.0 * p) - 0.5))
+
+
+def _slender_perpendicular(p):
+    return 4.0 * p / (3.0 * (np.log(2.0 * p) + 0.5))
+
+
+RESISTANCE_LAWS.add(
+    "slender_body", ResistanceLaw("slender_body", _slender_parallel, _slender_perpendicular)
+)
+
+
+def resistance_law(name: str) -> ResistanceLaw:
+    """The registered law ``name`` (``tirado``: Tirado et al. 1984, valid for
+    ``2 <= rp <= 30``, the default; ``slender_body``: Batchelor's slender-body theory for
+    ``rp >> 1``, ``k_par = 2 rp / (3 (ln 2 rp - 1/2))``,
+    ``k_perp = 4 rp / (3 (ln 2 rp + 1/2))``)."""
+    return RESISTANCE_LAWS[name]
+
+
+def _aspect(rp) -> np.ndarray:
+    return np.maximum(np.asarray(rp, dtype=float), 1.0)
+
+
+def drag_coefficients(law: ResistanceLaw, rp, phi) -> tuple[np.ndarray, np.ndarray]:
+    """``k_d(rp, phi)`` and ``k_l(rp, phi)`` of (5.18) for the anisotropic resistance:
+    ``k_d = k_par cos^2 phi + k_perp sin^2 phi``, ``k_l = (k_perp - k_par) sin phi cos phi``
+    (``phi`` in rad between the relative velocity and the segment axis, in [0, pi/2]).
+    With these, ``K . dv = k_d dv + k_l |dv| q`` where ``q`` is the unit normal to ``dv`` in
+    the plane of ``p`` and ``dv`` pointing away from ``p``."""
+    p = _aspect(rp)
+    k_par, k_perp = law.parallel(p), law.perpendicular(p)
+    c, s = np.cos(phi), np.sin(phi)
+    return k_par * c**2 + k_perp * s**2, (k_perp - k_par) * s * c
+
+
+@numba.njit(parallel=True, cache=True)
+def _add_segment_drag(drag, segment_start, directions, radius, k_par, k_perp, viscosity, side):
+    # the first (side 0) and the second (side 1) nodes of distinct segments are distinct,
+    # so each pass writes every node at most once
+    for s in numba.prange(segment_start.size):
+        node = segment_start[s] + side
+        p = directions[s]
+        scale = 3.0 * np.pi * radius[s] * viscosity[node]
+        for a in range(3):
+            for b in range(3):
+                pp = p[a] * p[b]
+                identity = 1.0 if a == b else 0.0
+                drag[node, a, b] += scale * (k_par[s] * pp + k_perp[s] * (identity - pp))
+
+
+def node_drag_matrices(
+    segment_start: NDArray[np.int64],
+    directions: NDArray[np.float64],
+    lengths: NDArray[np.float64],
+    radius: NDArray[np.float64],
+    viscosity: NDArray[np.float64],
+    node_count: int,
+    law: ResistanceLaw,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Node drag matrices ``D_n = sum_{s at n} 3 pi R_s eta_n K_s`` (N s/m), (N, 3, 3), and
+    the segment perpendicular resistance ``6 pi R_s k_perp`` (m) per unit viscosity, (S,).
+
+    Args:
+        segment_start: (S,) first node of each segment.
+        directions: (S, 3) unit segment directions.
+        lengths: (S,) segment lengths (m), for ``rp = l / (2 R)``.
+        radius: (S,) segment radius ``R`` (m).
+        viscosity: (N,) paste viscosity at the nodes (Pa s).
+        node_count: N.
+        law: the resistance law.
+    """
+    rp = _aspect(lengths / (2.0 * radius))
+    k_par = np.ascontiguousarray(law.parallel(rp), dtype=float)
+    k_perp = np.ascontiguousarray(law.perpendicular(rp), dtype=float)
+    drag = np.zeros((node_count, 3, 3))
+    args = (segment_start, directions, radius, k_par, k_perp, np.ascontiguousarray(viscosity))
+    with batch_threads(len(segment_start)):
+        _add_segment_drag(drag, *args, 0)
+        _add_segment_drag(drag, *args, 1)
+    return drag, 6.0 * np.pi * radius * k_perp
+
+
+@numba.njit(cache=True)
+def _index_range(x, radius, origin, spacing, count):
+    low = int(np.ceil((x - radius - origin) / spacing - 0.5))
+    high = int(np.floor((x + radius - origin) / spacing - 0.5))
+    return max(low, 0), min(high, count - 1)
+
+
+@numba.njit(parallel=True, cache=True)
+def _grid_sample(points, radius, origin, spacing, active, values):
+    n = points.shape[0]
+    nx, ny, nz = active.shape
+    components = values.shape[3]
+    sampled = np.zeros((n, components))
+    weight_sum = np.zeros(n)
+    for j in numba.prange(n):
+        r = radius[j]
+        i0, i1 = _index_range(points[j, 0], r, origin[0], spacing[0], nx)
+        j0, j1 = _index_range(points[j, 1], r, origin[1], spacing[1], ny)
+        k0, k1 = _index_range(points[j, 2], r, origin[2], spacing[2], nz)
+        total = 0.0
+        for i in range(i0, i1 + 1):
+            dx = origin[0] + (i + 0.5) * spacing[0] - points[j, 0]
+            for jj in range(j0, j1 + 1):
+                dy = origin[1] + (jj + 0.5) * spacing[1] - points[j, 1]
+                for k in range(k0, k1 + 1):
+                    if not active[i, jj, k]:
+                        continue
+                    dz = origin[2] + (k + 0.5) * spacing[2] - points[j, 2]
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if d2 > r * r:
+                        continue
+                    w = np.exp(-4.5 * d2 / (r * r))
+                    total += w
+                    for c in range(components):
+                        sampled[j, c] += w * values[i, jj, k, c]
+        weight_sum[j] = total
+        if total > 0.0:
+            for c in range(components):
+                sampled[j, c] /= total
+    return sampled, weight_sum
+
+
+@numba.njit(cache=True)
+def _grid_spread(points, radius, origin, spacing, active, forces, weight_sum, out):
+    nx, ny, nz = active.shape
+    volume = spacing[0] * spacing[1] * spacing[2]
+    for j in range(points.shape[0]):
+        if weight_sum[j] <= 0.0:
+            continue
+        r = radius[j]
+        i0, i1 = _index_range(points[j, 0], r, origin[0], spacing[0], nx)
+        j0, j1 = _index_range(points[j, 1], r, origin[1], spacing[1], ny)
+        k0, k1 = _index_range(points[j, 2], r, origin[2], spacing[2], nz)
+        scale = -1.0 / (volume * weight_sum[j])
+        for i in range(i0, i1 + 1):
+            dx = origin[0] + (i + 0.5) * spacing[0] - points[j, 0]
+            for jj in range(j0, j1 + 1):
+                dy = origin[1] + (jj + 0.5) * spacing[1] - points[j, 1]
+                for k in range(k0, k1 + 1):
+                    if not active[i, jj, k]:
+                        continue
+                    dz = origin[2] + (k + 0.5) * spacing[2] - points[j, 2]
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if d2 > r * r:
+                        continue
+                    w = scale * np.exp(-4.5 * d2 / (r * r))
+                    for c in range(3):
+                        out[i, jj, k, c] += w * forces[j, c]
+
+
+def _grid_arguments(points, radius, origin, spacing, active):
+    points = np.ascontiguousarray(points, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"points must have shape (n, 3), got {points.shape}")
+    radius = np.ascontiguousarray(np.broadcast_to(radius, (len(points),)), dtype=float)
+    if np.any(~(radius > 0.0)):
+        raise ValueError("radius (the kernel length l) must be > 0 at every point")
+    active = np.ascontiguousarray(active, dtype=np.bool_)
+    if active.ndim != 3:
+        raise ValueError(f"active must have shape (nx, ny, nz), got {active.shape}")
+    return (
+        points,
+        radius,
+        np.asarray(origin, dtype=float),
+        np.asarray(spacing, dtype=float),
+        active,
+    )
+
+
+def grid_sample(
+    points: NDArray[np.float64],
+    radius: NDArray[np.float64] | float,
+    origin,
+    spacing,
+    active: NDArray[np.bool_],
+    values: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gaussian neighbourhood average of cell values at points (5.16, 5.17).
+
+    Args:
+        points: (n, 3) sample points (m).
+        radius: (n,) or scalar kernel length ``l`` (m): cells within ``l`` count, with
+            weights ``exp(-9/2 r^2 / l^2)``.
+        origin, spacing: the grid's lowest corner and cell size (m), 3 values each.
+        active: (nx, ny, nz) cells that take part (fill > 1/2).
+        values: (nx, ny, nz, c) cell-centred values (any unit).
+
+    Returns:
+        ``sampled`` (n, c) and the weight sums ``W`` (n,); a point with ``W = 0`` (no
+        active cell within ``l``) samples 0.
+    """
+    points, radius, origin, spacing, active = _grid_arguments(
+        points, radius, origin, spacing, active
+    )
+    values = np.ascontiguousarray(values, dtype=float)
+    if values.ndim != 4 or values.shape[:3] != active.shape:
+        raise ValueError(f"values must have shape {active.shape} + (c,), got {values.shape}")
+    with batch_threads(len(points)):
+        return _grid_sample(points, radius, origin, spacing, active, values)
+
+
+def grid_spread(
+    points: NDArray[np.float64],
+    radius: NDArray[np.float64] | float,
+    origin,
+    spacing,
+    active: NDArray[np.bool_],
+    forces: NDArray[np.float64],
+    weight_sum: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """Body force on the cells from point forces on the bundles (5.21), N/m^3.
+
+    ``f_hat_i = -(1/V_i) sum_j (w_ij / W_j) F_j`` with the weights of :func:`grid_sample`,
+    so that ``sum_i V_i f_hat_i = -sum_j F_j`` for every point with ``W_j > 0``. Points
+    with ``W_j = 0`` return nothing (their force is lost to the fluid; check ``W`` first).
+
+    Args:
+        points, radius, origin, spacing, active: as in :func:`grid_sample`.
+        forces: (n, 3) forces of the fluid on the bundles at the points (N).
+        weight_sum: (n,) the ``W`` of :func:`grid_sample` (computed when omitted).
+
+    Returns:
+        (nx, ny, nz, 3) body force density on the fluid (N/m^3).
+    """
+    points, radius, origin, spacing, active = _grid_arguments(
+        points, radius, origin, spacing, active
+    )
+    forces = np.ascontiguousarray(forces, dtype=float)
+    if forces.shape != points.shape:
+        raise ValueError(f"forces must have shape {points.shape}, got {forces.shape}")
+    if weight_sum is None:
+        ones = np.ones((*active.shape, 1))
+        _, weight_sum = grid_sample(points, radius, origin, spacing, active, ones)
+    out = np.zeros((*active.shape, 3))
+    _grid_spread(points, radius, origin, spacing, active, forces, weight_sum, out)
+    return out

@@ -1,0 +1,222 @@
+"""One overdamped step of all bundles in a prescribed or coupled flow (physics.md 5.5).
+
+Per step, at the positions ``x`` and time ``t``:
+
+1. the flow gives the paste velocity ``u_n`` and viscosity ``eta_n`` at every node
+   (analytic, or the Gaussian average of grid cells, 5.16, 5.17);
+2. segment directions and lengths give the node drag matrices ``D_n`` (5.18, lumped to
+   the nodes, :mod:`smcsim.bundles.drag`);
+3. contact candidates come from the cell list (rebuilt only when midpoints moved more
+   than half the skin) and the contact forces (5.23 - 5.41) from the positions and the
+   node velocities of the previous step (:mod:`smcsim.bundles.contacts`);
+4. each chain's force balance with the implicit truss gives the node velocities ``v_n``
+   (:mod:`smcsim.bundles.chains`), ``x_new = x + dt v``;
+5. nodes are kept inside the mold: the node centre lies at least half the bundle
+   thickness from the lower and upper surfaces (a hard wall contact, [smcsim choice]:
+   a projection along z, exact for flat molds); optionally segments return to their
+   rest lengths (inextensible bundles).
+
+The force of the fluid on the bundles, ``F_n = D_n (u_n - v_n)``, is kept for two-way
+coupling (:func:`smcsim.bundles.drag.grid_spread` turns it into the fluid's body force).
+Units: m, s, N, Pa s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from smcsim.bundles.chains import enforce_lengths, solve_chains
+from smcsim.bundles.contacts import ContactLaw, contact_forces
+from smcsim.bundles.data import Bundles
+from smcsim.bundles.drag import ResistanceLaw, node_drag_matrices, resistance_law
+from smcsim.bundles.flows import Flow
+from smcsim.bundles.neighbours import SegmentNeighbours
+
+__all__ = ["BundleState", "BundleStepper", "StepReport"]
+
+
+@dataclass
+class BundleState:
+    """Positions (N, 3) m, node velocities of the last step (N, 3) m/s, time s."""
+
+    time: float
+    nodes: NDArray[np.float64]
+    velocities: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class StepReport:
+    """Diagnostics of one step."""
+
+    dt: float
+    contact_pairs: int
+    touching_pairs: int
+    contacts_per_segment: NDArray[np.int32] | None
+    uncovered_nodes: int
+    drag_force: NDArray[np.float64]
+    max_length_error: float
+
+
+class BundleStepper:
+    """Advances :class:`BundleState` by overdamped steps.
+
+    Args:
+        bundles: the bundles (their cross-sections, rest lengths and moduli).
+        flow: the driving flow (:class:`~smcsim.bundles.flows.Flow`).
+        resistance: a registered resistance law name or a
+            :class:`~smcsim.bundles.drag.ResistanceLaw`.
+        contact_law: bundle-bundle interaction, or ``None`` to switch it off.
+        inextensible: restore rest lengths after each step (to 1e-9).
+        skin: cell-list skin as a multiple of the longest rest length (>= 0).
+    """
+
+    def __init__(
+        self,
+        bundles: Bundles,
+        flow: Flow,
+        *,
+        resistance: str | ResistanceLaw = "tirado",
+        contact_law: ContactLaw | None = None,
+        inextensible: bool = False,
+        skin: float = 0.2,
+    ) -> None:
+        if not skin >= 0.0:
+            raise ValueError(f"skin = {skin!r} is outside the allowed range [0, inf)")
+        self.bundles = bundles
+        self.flow = flow
+        self.law = resistance_law(resistance) if isinstance(resistance, str) else resistance
+        self.contact_law = contact_law
+        self.inextensible = bool(inextensible)
+        self.segment_start = bundles.segment_start
+        self.segment_bundle = bundles.segment_bundle
+        self.node_bundle = bundles.node_bundle
+        self.segment_radius = 0.5 * bundles.equivalent_diameter[self.segment_bundle]
+        self.axial_stiffness = bundles.youngs_modulus * bundles.area
+        self.segment_width = bundles.width[self.segment_bundle]
+        self.segment_thickness = bundles.thickness[self.segment_bundle]
+        self.node_thickness = bundles.thickness[self.node_bundle]
+        self.kernel_length = self._kernel_length()
+        self.neighbours = None
+        if contact_law is not None and bundles.segment_count > 1:
+            longest = float(bundles.rest_length.max())
+            reach = float(self.segment_thickness.max()) * (1.0 + contact_law.interaction_range)
+            self.neighbours = SegmentNeighbours(
+                cutoff=longest * 1.05 + float(self.segment_width.max()) + reach,
+                skin=skin * longest,
+            )
+
+    def _kernel_length(self) -> NDArray[np.float64]:
+        """Gaussian kernel length ``l`` per node: the longest adjacent rest length."""
+        length = np.zeros(self.bundles.node_count)
+        rest = self.bundles.rest_length
+        np.maximum.at(length, self.segment_start, rest)
+        np.maximum.at(length, self.segment_start + 1, rest)
+        return length
+
+    def initial_state(self, time: float = 0.0) -> BundleState:
+        nodes = self.bundles.nodes.copy()
+        self._project_walls(nodes, time)
+        return BundleState(time=float(time), nodes=nodes, velocities=np.zeros_like(nodes))
+
+    def stable_step(self, state: BundleState, courant: float = 0.25) -> float:
+        """``courant`` times the smallest bundle thickness over the largest fluid speed at
+        the nodes (s): no node moves through a neighbour or a wall in one step."""
+        velocity, _, _ = self.flow.sample(state.nodes, self.kernel_length, state.time)
+        speed = float(np.max(np.linalg.norm(velocity, axis=1), initial=0.0))
+        thickness = float(self.bundles.thickness.min())
+        return np.inf if speed == 0.0 else courant * thickness / speed
+
+    def _project_walls(self, nodes: NDArray[np.float64], time: float) -> None:
+        walls = self.flow.walls(nodes[:, 0], nodes[:, 1], time)
+        if walls is None:
+            return
+        lower, upper = walls
+        half = 0.5 * self.node_thickness
+        low, high = lower + half, upper - half
+        middle = 0.5 * (lower + upper)
+        low, high = np.minimum(low, middle), np.maximum(high, middle)
+        np.clip(nodes[:, 2], low, high, out=nodes[:, 2])
+
+    def node_forces(self, state: BundleState):
+        """Fluid sample, drag matrices and the contact result at ``state``."""
+        nodes = state.nodes
+        velocity, viscosity, covered = self.flow.sample(nodes, self.kernel_length, state.time)
+        uncovered = int(np.count_nonzero(~covered))
+        if uncovered:
+            fallback = float(np.median(viscosity[covered])) if np.any(covered) else 1.0
+            viscosity = np.where(covered, viscosity, fallback)
+            velocity = np.where(covered[:, None], velocity, 0.0)
+        vectors = self.bundles.segment_vectors(nodes)
+        lengths = np.linalg.norm(vectors, axis=1)
+        directions = vectors / lengths[:, None]
+        drag, resistance = node_drag_matrices(
+            self.segment_start,
+            directions,
+            lengths,
+            self.segment_radius,
+            viscosity,
+            self.bundles.node_count,
+            self.law,
+        )
+        return velocity, viscosity, drag, resistance, uncovered
+
+    def step(self, state: BundleState, dt: float) -> tuple[BundleState, StepReport]:
+        """Advance ``state`` by ``dt`` (s); returns the new state and the step's report."""
+        if not dt > 0.0:
+            raise ValueError(f"dt = {dt!r} is outside the allowed range (0, inf)")
+        nodes = state.nodes
+        velocity, viscosity, drag, resistance, uncovered = self.node_forces(state)
+        rhs = np.einsum("nij,nj->ni", drag, velocity)
+        pairs = touching = 0
+        per_segment = None
+        if self.neighbours is not None:
+            start = self.segment_start
+            segment_viscosity = 0.5 * (viscosity[start] + viscosity[start + 1])
+            midpoints = 0.5 * (nodes[start] + nodes[start + 1])
+            candidates = self.neighbours.pairs(midpoints, self.segment_bundle)
+            result = contact_forces(
+                nodes,
+                state.velocities,
+                start,
+                self.segment_bundle,
+                self.segment_width,
+                self.segment_thickness,
+                segment_viscosity,
+                1.0 / (resistance * segment_viscosity),
+                candidates,
+                self.contact_law,
+                dt,
+            )
+            rhs += result.forces
+            pairs, touching = result.pair_count, result.touching_pairs
+            per_segment = result.contacts_per_segment
+        velocities = solve_chains(
+            self.bundles.offsets,
+            nodes,
+            drag,
+            rhs,
+            self.bundles.rest_length,
+            self.axial_stiffness,
+            dt,
+        )
+        drag_force = np.einsum("nij,nj->ni", drag, velocity - velocities)
+        new_nodes = nodes + dt * velocities
+        time = state.time + dt
+        self._project_walls(new_nodes, time)
+        error = 0.0
+        if self.inextensible:
+            error = enforce_lengths(self.bundles.offsets, new_nodes, self.bundles.rest_length)
+        new_velocities = (new_nodes - nodes) / dt
+        report = StepReport(
+            dt=dt,
+            contact_pairs=pairs,
+            touching_pairs=touching,
+            contacts_per_segment=per_segment,
+            uncovered_nodes=uncovered,
+            drag_force=drag_force,
+            max_length_error=error,
+        )
+        return BundleState(time=time, nodes=new_nodes, velocities=new_velocities), report

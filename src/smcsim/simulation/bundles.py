@@ -1,0 +1,433 @@
+"""Direct Bundle Simulation in a prescribed flow: case -> bundles -> results folder.
+
+``run_bundle_case`` builds the bundles (explicit ``[[line]]`` bundles and generated
+``[[stack]]`` boxes, thesis 5.1.2), the driving flow (analytic, or a flow run's
+``fields.pvd`` read back as a grid sequence) and the contact law, then steps with
+:class:`~smcsim.bundles.stepping.BundleStepper`: ``dt = min(max_step, courant x bundle
+thickness / largest fluid speed, time to the next output)``. It writes
+
+- ``history.csv``: one row per output time: time, contact pairs, touching pairs, contacts
+  per segment, mean curvature, the global orientation tensor, bundle length drift and the
+  total drag on the bundles (and, with ``[macro] enabled``, the macro model's A);
+- ``bundles.pvd`` + ``bundles/bundles_#####.vtp``: segments as line cells with their
+  direction, |p_x|, |p_y|, |p_z|, curvature, contacts and bundle id, nodes with curvature
+  and displacement;
+- with ``[mapping] spacing``: ``mapped.pvd`` + VTU of the fiber volume fraction, the
+  orientation tensor and the fiber-matrix separation on an evaluation grid;
+- ``summary.json``, ``plots/*.png`` (bundles top view, A over time, maps) and HDF5
+  checkpoints (``--restart`` continues from the newest).
+"""
+
+from __future__ import annotations
+
+import time as clock
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from smcsim import __version__
+from smcsim.analysis.bundle_stats import global_orientation, node_displacement
+from smcsim.analysis.curvature import node_curvature, segment_curvature
+from smcsim.analysis.mapping import map_to_grid, separation_regions
+from smcsim.bundles.contacts import ContactLaw
+from smcsim.bundles.data import Bundles, concatenate, straight_bundle
+from smcsim.bundles.flows import (
+    Flow,
+    GridVelocitySequence,
+    PlanarElongation,
+    SimpleShear,
+    SqueezeFlow,
+    UniaxialElongation,
+)
+from smcsim.bundles.generation import BundleSpec, generate_bundles
+from smcsim.bundles.stepping import BundleState, BundleStepper
+from smcsim.geometry.charges import Stack
+from smcsim.geometry.grid import CartesianGrid
+from smcsim.io.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from smcsim.io.fields import (
+    PvdCollection,
+    read_grid_series,
+    write_grid_vtu,
+    write_segments_vtp,
+)
+from smcsim.io.plots import plot_bundle_history, plot_bundles_top_view, plot_top_maps
+from smcsim.io.schema import BundleCase
+from smcsim.io.writers import write_csv, write_json
+from smcsim.orientation import cox_aspect_ratio, evolve, shape_factor, zhang_aspect_ratio
+
+__all__ = [
+    "HISTORY_COLUMNS",
+    "BundleRun",
+    "BundleRunError",
+    "build_bundle_model",
+    "run_bundle_case",
+]
+
+HISTORY_COLUMNS = (
+    "time_s", "dt_s", "steps", "contact_pairs", "touching_pairs", "contacts_per_segment",
+    "mean_curvature_1_m", "A_xx", "A_yy", "A_zz", "A_xy", "A_xz", "A_yz",
+    "length_drift_max", "length_drift_mean", "drag_x_N", "drag_y_N", "drag_z_N",
+    "uncovered_nodes",
+)  # fmt: skip
+MACRO_COLUMNS = ("macro_A_xx", "macro_A_yy", "macro_A_zz")
+KEPT_CHECKPOINTS = 2
+
+
+class BundleRunError(RuntimeError):
+    """A bundle run that cannot start or continue (the message says why)."""
+
+
+@dataclass
+class BundleModel:
+    """Everything a run needs: the bundles, the flow, the stepper and the generation
+    report (None without stacks)."""
+
+    case: BundleCase
+    bundles: Bundles
+    flow: Flow
+    stepper: BundleStepper
+    generation: dict | None
+
+
+@dataclass
+class BundleRun:
+    """What a run returns: history columns and rows, the summary and the folder."""
+
+    columns: tuple[str, ...]
+    rows: list
+    summary: dict
+    out: Path
+
+
+def _line_bundle(config) -> Bundles:
+    if config.direction is not None:
+        direction = np.asarray(config.direction, dtype=float)
+    else:
+        angle = np.radians(config.angle)
+        direction = np.array([np.cos(angle), np.sin(angle), 0.0])
+    return straight_bundle(
+        config.center, direction, length=config.length, elements=config.elements,
+        area=config.area, width=config.width, youngs_modulus=config.youngs_modulus,
+    )  # fmt: skip
+
+
+def _stack_bundles(case: BundleCase) -> tuple[Bundles, dict]:
+    stacks = [Stack(origin=s.origin, size=s.size, temperature=300.0) for s in case.stack]
+    specs = [
+        BundleSpec(
+            length=s.length,
+            elements=s.elements,
+            volume_fraction=s.volume_fraction,
+            area=s.area,
+            width=s.width,
+            youngs_modulus=s.youngs_modulus,
+            initial_orientation=s.initial_orientation,
+        )
+        for s in case.stack
+    ]
+    bundles, report = generate_bundles(stacks, specs, seed=case.run.seed)
+    return bundles, report.as_dict()
+
+
+def _flow(case: BundleCase, base: Path | None) -> Flow:
+    f = case.flow
+    if f.kind == "simple_shear":
+        return SimpleShear(shear_rate=f.rate, viscosity=f.viscosity, y0=f.center[1])
+    if f.kind == "planar_elongation":
+        return PlanarElongation(rate=f.rate, viscosity=f.viscosity, center=f.center)
+    if f.kind == "uniaxial_elongation":
+        return UniaxialElongation(rate=f.rate, viscosity=f.viscosity, center=f.center)
+    if f.kind == "squeeze":
+        return SqueezeFlow(
+            initial_gap=f.initial_gap, speed=f.speed, viscosity=f.viscosity,
+            center=f.center[:2], mode=f.mode, slip=f.slip,
+        )  # fmt: skip
+    path = Path(f.path)
+    if not path.is_absolute() and base is not None:
+        path = base / path
+    series = read_grid_series(path)
+    fields = series.fields
+    if "velocity_m_s" not in fields:
+        raise BundleRunError(f"{path} has no velocity_m_s cell field")
+    active = series.present.copy()
+    if "fluid" in fields:
+        active &= fields["fluid"] > 0.5
+    elif "fill" in fields:
+        active &= fields["fill"] > 0.5
+    viscosity = fields.get("viscosity_Pa_s")
+    if viscosity is None:
+        viscosity = f.viscosity
+    else:
+        viscosity = np.where(active, viscosity, f.viscosity)
+    return GridVelocitySequence(
+        origin=series.origin, spacing=series.spacing, times=series.times,
+        velocity=fields["velocity_m_s"], active=active, viscosity=viscosity,
+    )  # fmt: skip
+
+
+def _contact_law(case: BundleCase) -> ContactLaw | None:
+    config = case.interaction
+    if not config.enabled:
+        return None
+    given = {
+        name: getattr(config, name)
+        for name in ("stiffness", "friction", "gap_star0", "interaction_range")
+        if getattr(config, name) is not None
+    }
+    return ContactLaw(lubrication=config.lubrication, **given)
+
+
+def build_bundle_model(case: BundleCase, base: Path | None = None) -> BundleModel:
+    """Bundles, flow and stepper of ``case`` (``base``: folder for a relative flow path)."""
+    parts, generation = [_line_bundle(line) for line in case.line], None
+    if case.stack:
+        generated, generation = _stack_bundles(case)
+        parts.append(generated)
+    bundles = concatenate(parts)
+    flow = _flow(case, base)
+    stepper = BundleStepper(
+        bundles, flow, resistance=case.run.resistance, contact_law=_contact_law(case),
+        inextensible=case.run.inextensible,
+    )  # fmt: skip
+    _, _, covered = flow.sample(bundles.nodes, stepper.kernel_length, 0.0)
+    if not np.all(covered):
+        missing = int(np.count_nonzero(~covered))
+        raise BundleRunError(
+            f"the velocity field grid does not cover the bundles: {missing} of "
+            f"{bundles.node_count} nodes have no filled cell within one segment length at "
+            "t = 0; the flow field must cover the stacks"
+        )
+    return BundleModel(case, bundles, flow, stepper, generation)
+
+
+def _macro_reference(model: BundleModel, times: np.ndarray) -> np.ndarray | None:
+    config = model.case.macro
+    if not config.enabled:
+        return None
+    if model.flow.velocity_gradient(0.0) is None:
+        raise BundleRunError("[macro] needs a homogeneous flow (an analytic flow with slip)")
+    rp = config.aspect_ratio
+    re = {"cox": cox_aspect_ratio, "zhang": zhang_aspect_ratio, "none": float}[config.equivalent]
+    xi = float(shape_factor(re(rp)))
+    A0 = global_orientation(model.bundles)
+    times = np.asarray(times, dtype=float)
+    return evolve(
+        A0, model.flow.velocity_gradient, times, model=config.model, xi=xi,
+        closure=config.closure,
+    )  # fmt: skip
+
+
+def _segment_fields(model: BundleModel, state: BundleState, contacts) -> dict:
+    bundles = model.bundles
+    vectors = bundles.segment_vectors(state.nodes)
+    directions = vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
+    segments = np.zeros(bundles.segment_count, dtype=np.int32) if contacts is None else contacts
+    return {
+        "direction": directions,
+        "abs_px": np.abs(directions[:, 0]),
+        "abs_py": np.abs(directions[:, 1]),
+        "abs_pz": np.abs(directions[:, 2]),
+        "curvature_1_m": segment_curvature(state.nodes, bundles.offsets),
+        "contacts": segments.astype(np.int32),
+        "bundle_id": bundles.segment_bundle.astype(np.int32),
+        "stretch": bundles.segment_lengths(state.nodes) / bundles.rest_length - 1.0,
+    }
+
+
+def _write_bundles(model, state, initial_nodes, contacts, out: Path, index: int) -> Path:
+    bundles = model.bundles
+    start = bundles.segment_start
+    path = out / "bundles" / f"bundles_{index:05d}.vtp"
+    write_segments_vtp(
+        path, state.nodes, np.stack([start, start + 1], axis=1),
+        point_data={
+            "curvature_1_m": node_curvature(state.nodes, bundles.offsets),
+            "displacement_m": node_displacement(initial_nodes, state.nodes),
+        },
+        cell_data=_segment_fields(model, state, contacts),
+    )  # fmt: skip
+    return path
+
+
+def _mapping_grid(model: BundleModel, nodes: np.ndarray) -> CartesianGrid:
+    spacing = np.asarray(model.case.mapping.spacing, dtype=float)
+    low, high = nodes.min(axis=0), nodes.max(axis=0)
+    shape = np.maximum(np.ceil((high - low) / spacing - 1e-9).astype(int), 1)
+    centre = 0.5 * (low + high)
+    origin = centre - 0.5 * shape * spacing
+    return CartesianGrid(origin=tuple(origin), spacing=tuple(spacing), shape=tuple(shape))
+
+
+def _write_mapped(model, state, out: Path, index: int, plots: bool):
+    grid = _mapping_grid(model, state.nodes)
+    mapped = map_to_grid(model.bundles, grid, state.nodes)
+    shape = grid.shape
+    fraction = mapped.fiber_volume_fraction.reshape(shape)
+    orientation = mapped.orientation.reshape(*shape, 3, 3)
+    separation = separation_regions(
+        mapped.fiber_volume_fraction, model.case.mapping.threshold, grid_shape=shape,
+        cell_volume=grid.cell_volume,
+    )  # fmt: skip
+    path = out / "mapped" / f"mapped_{index:05d}.vtu"
+    write_grid_vtu(
+        path, grid.origin, grid.spacing, shape,
+        {"fiber_volume_fraction": fraction, "orientation": orientation,
+         "separated": separation.below.reshape(shape).astype(np.uint8)},
+    )  # fmt: skip
+    if plots:
+        length = mapped.fiber_length.reshape(shape)
+        total = np.maximum(length.sum(axis=2), 1e-300)
+        maps = {
+            "A_xx": (orientation[..., 0, 0] * length).sum(axis=2) / total,
+            "A_yy": (orientation[..., 1, 1] * length).sum(axis=2) / total,
+            "fiber volume fraction": fraction.mean(axis=2),
+        }
+        plot_top_maps(out / "plots" / "mapped.png", grid.origin, grid.spacing, maps,
+                      title=f"{model.case.name}: t = {state.time:.3f} s")  # fmt: skip
+    return path, separation
+
+
+def _history_row(model, state, steps, dt, report, initial_lengths) -> list:
+    bundles = model.bundles
+    A = global_orientation(bundles, state.nodes)
+    drift = bundles.bundle_lengths(state.nodes) / initial_lengths - 1.0
+    contacts = report.contacts_per_segment if report is not None else None
+    per_segment = float(np.mean(contacts)) if contacts is not None else 0.0
+    drag = report.drag_force.sum(axis=0) if report is not None else np.zeros(3)
+    curvature = node_curvature(state.nodes, bundles.offsets)
+    return [
+        state.time, dt, steps,
+        0 if report is None else report.contact_pairs,
+        0 if report is None else report.touching_pairs,
+        per_segment, float(curvature.mean()),
+        A[0, 0], A[1, 1], A[2, 2], A[0, 1], A[0, 2], A[1, 2],
+        float(np.max(np.abs(drift))), float(np.mean(drift)), *drag,
+        0 if report is None else report.uncovered_nodes,
+    ]  # fmt: skip
+
+
+def _checkpoint(out: Path, state: BundleState, step: int, index: int, rows, case) -> None:
+    folder = out / "checkpoints"
+    save_checkpoint(
+        folder / f"checkpoint_{step:08d}.h5",
+        {"nodes": state.nodes, "velocities": state.velocities,
+         "history": np.array(rows, dtype=float).reshape(len(rows), -1)},
+        {"time": state.time, "step": step, "output_index": index},
+        {"case": case.model_dump()},
+    )  # fmt: skip
+    for old in sorted(folder.glob("checkpoint_*.h5"))[:-KEPT_CHECKPOINTS]:
+        old.unlink(missing_ok=True)
+
+
+def run_bundle_case(
+    case: BundleCase,
+    out: str | Path,
+    *,
+    restart: bool = False,
+    base: Path | None = None,
+    progress: Callable[[dict], None] | None = None,
+) -> BundleRun:
+    """Run a bundle case and write its results folder (see the module docstring).
+
+    ``progress`` is called after every step with a dict (time, end_time, contact_pairs).
+    Raises :class:`BundleRunError` if the case cannot run.
+    """
+    out = Path(out)
+    wall = clock.perf_counter()
+    model = build_bundle_model(case, base)
+    stepper, run = model.stepper, case.run
+    initial = stepper.initial_state()
+    initial_lengths = model.bundles.bundle_lengths(initial.nodes)
+    pvd_path, mapped_path = out / "bundles.pvd", out / "mapped.pvd"
+    if restart:
+        found = latest_checkpoint(out / "checkpoints")
+        if found is None:
+            raise FileNotFoundError(f"no checkpoint in {out / 'checkpoints'} to restart from")
+        checkpoint = load_checkpoint(found)
+        s, a = checkpoint.scalars, checkpoint.arrays
+        state = BundleState(time=s["time"], nodes=a["nodes"], velocities=a["velocities"])
+        steps, index, rows = int(s["step"]), int(s["output_index"]), a["history"].tolist()
+        pvd = PvdCollection.from_existing(pvd_path, restart_time=state.time)
+        mapped_pvd = (
+            PvdCollection.from_existing(mapped_path, restart_time=state.time)
+            if case.mapping.spacing is not None
+            else None
+        )
+    else:
+        state, steps, index, rows = initial, 0, 0, []
+        pvd = PvdCollection(pvd_path)
+        mapped_pvd = PvdCollection(mapped_path) if case.mapping.spacing is not None else None
+    report, dt, last_separation = None, 0.0, None
+
+    def output(final: bool) -> None:
+        nonlocal index, last_separation
+        contacts = None if report is None else report.contacts_per_segment
+        rows.append(_history_row(model, state, steps, dt, report, initial_lengths))
+        pvd.add(state.time, _write_bundles(model, state, initial.nodes, contacts, out, index))
+        if mapped_pvd is not None:
+            path, last_separation = _write_mapped(model, state, out, index, plots=final)
+            mapped_pvd.add(state.time, path)
+        index += 1
+
+    if not restart:
+        output(final=False)
+    while state.time < run.end_time * (1.0 - 1e-12) and steps < run.max_steps:
+        next_output = index * run.output_interval
+        dt = min(
+            run.max_step,
+            stepper.stable_step(state, run.courant),
+            max(next_output - state.time, 1e-12 * run.output_interval),
+            run.end_time - state.time,
+        )
+        state, report = stepper.step(state, dt)
+        steps += 1
+        if progress is not None:
+            progress({"time": state.time, "end_time": run.end_time,
+                      "contact_pairs": report.contact_pairs})  # fmt: skip
+        done = state.time >= run.end_time * (1.0 - 1e-12) or steps >= run.max_steps
+        if state.time >= next_output - 1e-9 * run.output_interval or done:
+            output(final=done)
+        if steps % run.checkpoint_interval == 0 or done:
+            _checkpoint(out, state, steps, index, rows, case)
+    history = np.array(rows, dtype=float)
+    columns = HISTORY_COLUMNS
+    macro = _macro_reference(model, history[:, 0])
+    if macro is not None:
+        history = np.column_stack([history, macro[:, 0, 0], macro[:, 1, 1], macro[:, 2, 2]])
+        columns = HISTORY_COLUMNS + MACRO_COLUMNS
+    write_csv(out / "history.csv", columns, history)
+    A = history[:, 7:13]
+    tensors = np.zeros((len(history), 3, 3))
+    for k, (i, j) in enumerate([(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]):
+        tensors[:, i, j] = tensors[:, j, i] = A[:, k]
+    plot_bundle_history(out / "plots" / "orientation.png", history[:, 0], tensors,
+                        title=case.name, reference=macro)  # fmt: skip
+    start = model.bundles.segment_start
+    plot_bundles_top_view(out / "plots" / "bundles_top.png", state.nodes[start],
+                          state.nodes[start + 1],
+                          title=f"{case.name}: t = {state.time:.3f} s")  # fmt: skip
+    summary = {
+        "case": case.name,
+        "smcsim_version": __version__,
+        "steps": steps,
+        "end_time_s": state.time,
+        "bundle_count": model.bundles.bundle_count,
+        "segment_count": model.bundles.segment_count,
+        "node_count": model.bundles.node_count,
+        "generation": model.generation,
+        "final_orientation": tensors[-1].tolist(),
+        "initial_orientation": tensors[0].tolist(),
+        "max_length_drift": float(np.max(np.abs(history[:, 13]))),
+        "mean_contacts_per_segment": float(np.mean(history[1:, 5])) if len(history) > 1 else 0.0,
+        "max_contact_pairs": int(np.max(history[:, 3])),
+        "neighbour_rebuilds": None if stepper.neighbours is None else stepper.neighbours.rebuilds,
+        "macro_final_orientation": None if macro is None else macro[-1].tolist(),
+        "separated_volume_m3": None
+        if last_separation is None
+        else last_separation.separated_volume,
+        "wall_time_s": clock.perf_counter() - wall,
+    }
+    write_json(out / "summary.json", summary)
+    return BundleRun(columns, rows, summary, out)
