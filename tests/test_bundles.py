@@ -382,3 +382,42 @@ def test_bundles_reject_bad_arrays():
         )  # fmt: skip
     with pytest.raises(ValueError, match="width"):
         straight_bundle((0, 0, 0), (1, 0, 0), length=1.0, elements=2, area=1.0, width=-1.0)
+
+
+# --- contact statistics of a random stack (physics.md section 1) --------------------------
+
+
+@pytest.mark.parametrize("fraction", [0.10, 0.25])
+def test_random_stack_contacts_match_the_excluded_volume_estimate(fraction):
+    """Planar isotropic stack of single 2.5 mm segments (0.2 mm round bundles): touching
+    partners per segment, counted for the segments at least l + d from the stack faces
+    (whose neighbourhood lies inside the stack), against Toll's excluded-volume estimate
+    for the same f, l, d and Phi1 = 2/pi (the straight segments are uncorrelated). The
+    contact rule excludes only neighbours in a chain, so end contacts count, as in the
+    excluded volume of two spherocylinders. Tolerance 6 % (about 3 standard errors at
+    ~3000 inner segments; the lower-order term of the estimate is within it)."""
+    from smcsim.bundles.contacts import ContactLaw
+    from smcsim.orientation.contacts import contacts_per_fiber
+
+    edge, height, length, diameter = 0.03, 0.004, 2.5e-3, 0.2e-3
+    stack = Stack(origin=(0.0, 0.0, 0.0), size=(edge, edge, height), temperature=300.0)
+    spec = BundleSpec(length=length, elements=1, volume_fraction=fraction, area=AREA_02)
+    bundles, _ = generate_bundles([stack], spec, seed=3)
+    stepper = BundleStepper(
+        bundles, SimpleShear(shear_rate=0.0, viscosity=1e5), contact_law=ContactLaw()
+    )
+    _, report = stepper.step(stepper.initial_state(), 1e-3)
+    start = bundles.segment_start
+    middle = 0.5 * (bundles.nodes[start] + bundles.nodes[start + 1])
+    margin = length + diameter
+    inner = (
+        np.all((middle[:, :2] > margin) & (middle[:, :2] < edge - margin), axis=1)
+        & (middle[:, 2] > diameter)
+        & (middle[:, 2] < height - diameter)
+    )
+    measured = report.contacts_per_segment[inner].mean()
+    estimate = contacts_per_fiber(
+        fraction, length, diameter, 2 / np.pi, correction="excluded_volume"
+    )
+    assert inner.sum() > 1000
+    assert measured == pytest.approx(float(estimate), rel=0.06)

@@ -170,7 +170,10 @@ def _decode_data_array(element: ET.Element) -> np.ndarray:
     assert element.get("format") == "binary"
     raw = base64.b64decode(element.text.strip())
     size = int(np.frombuffer(raw[:8], dtype=np.uint64)[0])
-    dtype = {"Float64": np.float64, "Int64": np.int64, "Float32": np.float32}[element.get("type")]
+    dtype = {
+        "Float64": np.float64, "Int64": np.int64, "Float32": np.float32, "Int32": np.int32,
+        "UInt8": np.uint8,
+    }[element.get("type")]  # fmt: skip
     values = np.frombuffer(raw[8 : 8 + size], dtype=dtype)
     assert len(raw) == 8 + size
     components = int(element.get("NumberOfComponents", "1"))

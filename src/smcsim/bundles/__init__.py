@@ -1,5 +1,43 @@
-"""Direct Bundle Simulation: fiber bundles as overdamped chains in the paste (thesis ch. 5)."""
+"""Direct Bundle Simulation: fiber bundles as overdamped chains in the paste (thesis ch. 5).
 
-from smcsim.bundles.data import Bundles, equivalent_diameter
+Layers inside: ``data`` (structure of arrays), ``generation`` (5.1 - 5.3), ``drag``
+(5.16 - 5.21), ``neighbours`` (cell list), ``contacts`` (5.23 - 5.44), ``chains``
+(implicit truss), ``flows`` (prescribed flows) and ``stepping`` (one overdamped step).
+"""
 
-__all__ = ["Bundles", "equivalent_diameter"]
+from smcsim.bundles.contacts import ContactLaw, contact_forces
+from smcsim.bundles.data import Bundles, concatenate, equivalent_diameter, straight_bundle
+from smcsim.bundles.drag import RESISTANCE_LAWS, grid_sample, grid_spread, resistance_law
+from smcsim.bundles.flows import (
+    GridVelocitySequence,
+    PlanarElongation,
+    SimpleShear,
+    SqueezeFlow,
+    UniaxialElongation,
+)
+from smcsim.bundles.generation import BundleSpec, generate_bundles
+from smcsim.bundles.neighbours import SegmentNeighbours
+from smcsim.bundles.stepping import BundleState, BundleStepper
+
+__all__ = [
+    "RESISTANCE_LAWS",
+    "BundleSpec",
+    "BundleState",
+    "BundleStepper",
+    "Bundles",
+    "ContactLaw",
+    "GridVelocitySequence",
+    "PlanarElongation",
+    "SegmentNeighbours",
+    "SimpleShear",
+    "SqueezeFlow",
+    "UniaxialElongation",
+    "concatenate",
+    "contact_forces",
+    "equivalent_diameter",
+    "generate_bundles",
+    "grid_sample",
+    "grid_spread",
+    "resistance_law",
+    "straight_bundle",
+]

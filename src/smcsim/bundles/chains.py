@@ -32,8 +32,9 @@ from smcsim._parallel import batch_threads
 __all__ = ["axial_forces", "enforce_lengths", "solve_chains"]
 
 
-@numba.njit(cache=True)
-def _inverse3(m):
+@numba.njit(cache=True, inline="always")
+def _inverse3_into(m, out):
+    """``out = m^-1`` for a (3, 3) ``m`` (cofactors)."""
     a, b, c = m[0, 0], m[0, 1], m[0, 2]
     d, e, f = m[1, 0], m[1, 1], m[1, 2]
     g, h, i = m[2, 0], m[2, 1], m[2, 2]
@@ -41,7 +42,6 @@ def _inverse3(m):
     co01 = f * g - d * i
     co02 = d * h - e * g
     det = a * co00 + b * co01 + c * co02
-    out = np.empty((3, 3))
     out[0, 0] = co00 / det
     out[1, 0] = co01 / det
     out[2, 0] = co02 / det
@@ -51,51 +51,88 @@ def _inverse3(m):
     out[0, 2] = (b * f - c * e) / det
     out[1, 2] = (c * d - a * f) / det
     out[2, 2] = (a * e - b * d) / det
-    return out
+
+
+@numba.njit(cache=True, inline="always")
+def _solve3_into(inverse, m, out, row):
+    """``out[row] = inverse @ m`` for a (3, 3) ``inverse`` and a (3,) ``m``."""
+    for a in range(3):
+        out[row, a] = inverse[a, 0] * m[0] + inverse[a, 1] * m[1] + inverse[a, 2] * m[2]
 
 
 @numba.njit(parallel=True, cache=True)
 def _solve_chains(offsets, nodes, drag, rhs, rest_length, axial, dt):
+    count_all = nodes.shape[0]
     velocities = np.zeros_like(nodes)
+    diag = drag.copy()
+    right = rhs.copy()
+    coupling = np.zeros(count_all)  # k_s of the segment from node n to n + 1
+    direction = np.zeros((count_all, 3))
+    factors = np.zeros((count_all, 3, 3))
+    z = np.zeros((count_all, 3))
     bundles = offsets.size - 1
     for bundle in numba.prange(bundles):
         first = offsets[bundle]
-        count = offsets[bundle + 1] - first
-        diag = drag[first : first + count].copy()
-        right = rhs[first : first + count].copy()
-        upper = np.zeros((count - 1, 3, 3))
-        for m in range(count - 1):
-            segment = first + m - bundle
-            e = nodes[first + m + 1] - nodes[first + m]
-            length = np.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2)
-            p = e / length
+        last = offsets[bundle + 1] - 1
+        for n in range(first, last):
+            segment = n - bundle
+            e0 = nodes[n + 1, 0] - nodes[n, 0]
+            e1 = nodes[n + 1, 1] - nodes[n, 1]
+            e2 = nodes[n + 1, 2] - nodes[n, 2]
+            length = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            p = (e0 / length, e1 / length, e2 / length)
             modulus = axial[bundle] / rest_length[segment]
             tension = modulus * (length - rest_length[segment])
             k = dt * modulus
+            coupling[n] = k
             for a in range(3):
-                right[m, a] += tension * p[a]
-                right[m + 1, a] -= tension * p[a]
+                direction[n, a] = p[a]
+                right[n, a] += tension * p[a]
+                right[n + 1, a] -= tension * p[a]
                 for b in range(3):
                     kpp = k * p[a] * p[b]
-                    diag[m, a, b] += kpp
-                    diag[m + 1, a, b] += kpp
-                    upper[m, a, b] = -kpp
-        # block elimination: X_m = B'_m^-1 U_m, z_m = B'_m^-1 (r_m - U_{m-1}^T z_{m-1})
-        factors = np.zeros((count, 3, 3))
-        z = np.zeros((count, 3))
-        for m in range(count):
-            block = diag[m].copy()
-            r = right[m].copy()
-            if m > 0:
-                block -= upper[m - 1].T @ factors[m - 1]
-                r -= upper[m - 1].T @ z[m - 1]
-            inverse = _inverse3(block)
-            z[m] = inverse @ r
-            if m < count - 1:
-                factors[m] = inverse @ upper[m]
-        velocities[first + count - 1] = z[count - 1]
-        for m in range(count - 2, -1, -1):
-            velocities[first + m] = z[m] - factors[m] @ velocities[first + m + 1]
+                    diag[n, a, b] += kpp
+                    diag[n + 1, a, b] += kpp
+        # block elimination with U_n = -k_n p_n p_n (symmetric):
+        # B'_n = B_n - U_{n-1} X_{n-1}, X_n = B'_n^-1 U_n, z_n = B'_n^-1 (r_n - U_{n-1} z_{n-1})
+        block = np.empty((3, 3))
+        inverse = np.empty((3, 3))
+        r = np.empty(3)
+        for n in range(first, last + 1):
+            for a in range(3):
+                r[a] = right[n, a]
+                for b in range(3):
+                    block[a, b] = diag[n, a, b]
+            if n > first:
+                k = coupling[n - 1]
+                p = direction[n - 1]
+                # U X = -k p (p^T X); U z = -k p (p . z)
+                pz = p[0] * z[n - 1, 0] + p[1] * z[n - 1, 1] + p[2] * z[n - 1, 2]
+                for b in range(3):
+                    px = p[0] * factors[n - 1, 0, b] + p[1] * factors[n - 1, 1, b]
+                    px += p[2] * factors[n - 1, 2, b]
+                    for a in range(3):
+                        block[a, b] += k * p[a] * px
+                for a in range(3):
+                    r[a] += k * p[a] * pz
+            _inverse3_into(block, inverse)
+            _solve3_into(inverse, r, z, n)
+            if n < last:
+                k = coupling[n]
+                p = direction[n]
+                # X_n = inverse @ (-k p p^T)
+                for a in range(3):
+                    ip = inverse[a, 0] * p[0] + inverse[a, 1] * p[1] + inverse[a, 2] * p[2]
+                    for b in range(3):
+                        factors[n, a, b] = -k * ip * p[b]
+        for a in range(3):
+            velocities[last, a] = z[last, a]
+        for n in range(last - 1, first - 1, -1):
+            for a in range(3):
+                value = z[n, a]
+                for b in range(3):
+                    value -= factors[n, a, b] * velocities[n + 1, b]
+                velocities[n, a] = value
     return velocities
 
 

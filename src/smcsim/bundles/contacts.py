@@ -1,0 +1,656 @@
+"""Bundle-bundle contact forces: penalty, Coulomb friction and lubrication (thesis 5.23 - 5.41).
+
+Closest points (5.44). Segment 1 runs from node ``a1`` to ``b1``, segment 2 from ``a2`` to
+``b2``; the closest points ``c1 = a1 + s (b1 - a1)``, ``c2 = a2 + t (b2 - a2)``, s, t in
+[0, 1], minimise ``|c1 - c2|`` (Ericson, Real-Time Collision Detection, 2005, 5.1.9:
+the line solution is clamped, t follows from s, s from a clamped t; parallel segments
+start from s = 0). 5.44 writes the same solution as ``x1 - x2 = [p1, n, -p2] [u1, u2, u3]^T``
+with n normal to both directions. For parallel segments that overlap in projection the
+contact point is moved to the middle of the overlap (the distance is the same), so the
+force does not act on one end.
+
+Which pairs can touch [smcsim choice]: 5.44 accepts interior closest points only,
+``|u1| < l/2``, ``|u3| < l/2``, within ``|u2| < d`` (here: the gap g below). smcsim keeps
+the clamped points, so the end of a bundle
+touching another bundle counts (it would otherwise pass through). A segment's second node
+is interior to its bundle when the next segment of the same bundle starts there: a pair
+whose closest point lies on that node reports a NaN gap and no force, because the next
+segment's pair finds the same point (at s = 0) or a closer one, so each contact counts once
+and the segments of a straight chain never touch each other.
+
+Forces on segment 1 at c1 (the opposite ones act on segment 2 at c2); ``n = (c1 - c2) /
+|c1 - c2|`` (the normalised ``p1 x p2`` where the distance is 0, any normal for parallel
+segments), surface gap ``g = |c1 - c2| - (d_b1 + d_b2) / 2`` [smcsim choice: flat bundles
+lie flat on each other, so the thickness d_b is the contact size]:
+
+- normal penalty (5.23), g <= 0: ``f_n = -K g n`` with ``K = min(K_c, 1 / (dt M))``,
+  ``M = n1 m1 + n2 m2`` [smcsim choice]: the overdamped explicit step with segment
+  mobilities m1, m2 (m/(N s)) is stable only for ``dt K M < 1``, where n1, n2 count the
+  pairs acting on each segment (a segment pressed by several neighbours at once moves by
+  the sum of their pushes); for a single contact one step at the cap removes the overlap.
+- Coulomb friction (5.24), g <= 0: ``f_t = -mu |f_n| dv_t / max(|dv_t|, v_s)``, dv_t the
+  tangential part of ``dv = v(c1) - v(c2)`` (node velocities interpolated along each
+  segment), regularised below the velocity scale v_s [smcsim choice].
+- lubrication (5.25 - 5.41), ``g < h_s = interaction_range max(d_b1, d_b2)``:
+  ``f_t,l = -eta A_c dv_t / G`` with the mean viscosity eta (Pa s), the contact area
+  ``A_c = d_a^2 / |sin psi|`` capped by ``d_a l`` (psi the crossing angle, d_a the smaller
+  width, l the shorter segment length) and ``G = d_b G*(g / d_b)`` (d_b the mean thickness,
+  :func:`lubrication_gap`).
+- tangential cap [smcsim choice]: ``|f_t + f_t,l| <= |dv_t| / (2 M)``. The tangential
+  forces use the velocities of the previous step, a delayed feedback: with the cap the sum
+  of all of a segment's tangential feedbacks stays below one half, so the relative sliding
+  decays step by step instead of flipping sign with growing amplitude (measured: without the
+  counts, lubrication at 1 % fibers stretched segments by 137 % within 0.6 s).
+
+Each force is split onto the segment's two nodes with weights ``(1 - s, s)`` (``(1 - t, t)``
+on segment 2), so the node forces sum to zero. All lengths in m, velocities in m/s, forces
+in N.
+
+Kernels (numba): per-segment tables with one 64-byte row per segment (geometry, motion);
+the gaps of all pairs in parallel over chunks of pairs, each chunk listing its pairs that
+exert a force; their forces in parallel; a serial scatter onto the nodes (race free and
+the same for any thread count). The closest-point selection is branch free, as the
+clamping cases of neighbouring segments are unpredictable.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, prange
+from numpy.typing import ArrayLike, NDArray
+
+from smcsim._parallel import batch_threads
+
+__all__ = [
+    "ClosestPoints",
+    "ContactLaw",
+    "ContactResult",
+    "closest_points",
+    "contact_forces",
+    "lubrication_gap",
+]
+
+_EPS = float(np.finfo(float).eps)
+_CHUNK = 1 << 14
+"""Pairs per parallel work item."""
+
+
+def _check(owner: str, name: str, value: float, low: float, *, closed: bool) -> None:
+    ok = np.isfinite(value) and (value >= low if closed else value > low)
+    if not ok:
+        bracket = "[" if closed else "("
+        raise ValueError(
+            f"{owner}.{name} = {value!r} is outside the allowed range {bracket}{low:g}, inf)"
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class ContactLaw:
+    """Parameters of the bundle-bundle contact forces.
+
+    Attributes:
+        stiffness: penalty stiffness K_c (N/m, > 0). Default 1e4 [smcsim choice; the
+            thesis's value is lost]: a 2.5 mm segment dragged through 1e5 Pa s paste at
+            1 mm/s feels about 0.1 N, which this stiffness balances at an overlap of 1e-5 m
+            (5 % of a 0.2 mm thickness). The stability cap lowers it where dt is large.
+        friction: Coulomb coefficient mu (>= 0). Default 0.3 [smcsim choice].
+        lubrication: whether the tangential lubrication force acts.
+        gap_star0: dimensionless effective gap at contact G0* (> 0), thesis 5.37: 0.04.
+        interaction_range: lubrication range h_s as a multiple of the larger thickness
+            (>= 0). Default 1 (h_s = d_b) [smcsim choice].
+        velocity_scale: sliding speed (m/s, > 0) below which Coulomb friction grows
+            linearly from zero. Default 1e-6 [smcsim choice].
+    """
+
+    stiffness: float = 1.0e4
+    friction: float = 0.3
+    lubrication: bool = True
+    gap_star0: float = 0.04
+    interaction_range: float = 1.0
+    velocity_scale: float = 1.0e-6
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.lubrication, bool | np.bool_):
+            raise ValueError(
+                f"ContactLaw.lubrication = {self.lubrication!r} is outside the allowed "
+                "values {True, False}"
+            )
+        for name, low, closed in (
+            ("stiffness", 0.0, False),
+            ("friction", 0.0, True),
+            ("gap_star0", 0.0, False),
+            ("interaction_range", 0.0, True),
+            ("velocity_scale", 0.0, False),
+        ):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+                raise ValueError(f"ContactLaw.{name} = {value!r} must be a real number")
+            _check("ContactLaw", name, float(value), low, closed=closed)
+            object.__setattr__(self, name, float(value))
+        object.__setattr__(self, "lubrication", bool(self.lubrication))
+
+
+class ContactResult(NamedTuple):
+    """Output of :func:`contact_forces`.
+
+    Attributes:
+        forces: (N, 3) contact forces on the nodes (N).
+        pair_count: pairs that exert a force (touching, or within the lubrication range).
+        contacts_per_segment: (S,) int32 touching partners (g <= 0) of each segment.
+        touching_pairs: pairs with g <= 0.
+        gap: (P,) surface gap g (m) of every candidate pair, NaN where the pair's closest
+            point is a node owned by the neighbouring segment (no contact possible).
+    """
+
+    forces: NDArray[np.float64]
+    pair_count: int
+    contacts_per_segment: NDArray[np.int32]
+    touching_pairs: int
+    gap: NDArray[np.float64]
+
+
+class ClosestPoints(NamedTuple):
+    """Closest points ``c1 = p1 + s (q1 - p1)``, ``c2 = p2 + t (q2 - p2)`` and their distance."""
+
+    s: NDArray[np.float64]
+    t: NDArray[np.float64]
+    distance: NDArray[np.float64]
+
+
+def lubrication_gap(g_star: ArrayLike, gap_star0: float) -> NDArray[np.float64]:
+    """Dimensionless effective sheared gap ``G*(g*) = max(g*, 0) + G0* exp(-max(g*, 0) / G0*)``.
+
+    [smcsim choice; the thesis's fit 5.36 is lost] It satisfies ``G*(0) = G0*`` (5.37) and
+    ``G* -> g*`` for ``g* >> G0*`` (5.38), is continuous and non-decreasing, and stays at G0*
+    for overlapping bundles (g* < 0). ``g_star = g / d_b`` any shape, ``gap_star0 > 0``.
+    """
+    _check("lubrication_gap", "gap_star0", float(gap_star0), 0.0, closed=False)
+    g = np.maximum(np.asarray(g_star, dtype=float), 0.0)
+    return g + gap_star0 * np.exp(-g / gap_star0)
+
+
+@njit(cache=True, inline="always")
+def _dot(u, v):
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+@njit(cache=True, inline="always")
+def _clamp(x):
+    return min(max(x, 0.0), 1.0)
+
+
+@njit(cache=True, inline="always")
+def _minus(u, v):
+    return (u[0] - v[0], u[1] - v[1], u[2] - v[2])
+
+
+@njit(cache=True, inline="always")
+def _closest(p1, d1, inv_a, p2, d2, inv_e, middle):
+    """Closest points ``(s, t)`` of the segments ``p1 + s d1`` and ``p2 + t d2`` (3-tuples;
+    ``inv_a = 1 / |d1|^2``, ``inv_e = 1 / |d2|^2``, any value for a zero length).
+
+    Ericson 5.1.9 in the steps of ``smcsim.orientation.contacts.segment_closest_points``:
+    parallel segments (``|d1 x d2|^2 <= eps |d1|^2 |d2|^2``) start from s = 0, a segment
+    shorter than machine precision relative to the coordinates is a point. ``middle``:
+    parallel segments that overlap in projection take the middle of the overlap instead."""
+    r = _minus(p1, p2)
+    a = _dot(d1, d1)
+    e = _dot(d2, d2)
+    b = _dot(d1, d2)
+    c = _dot(d1, r)
+    f = _dot(d2, r)
+    scale2 = a + e + _dot(r, r)
+    point1 = a <= _EPS * _EPS * scale2
+    point2 = e <= _EPS * _EPS * scale2
+    ia = 1.0 if point1 else inv_a
+    ie = 1.0 if point2 else inv_e
+    denom = a * e - b * b
+    parallel = denom <= _EPS * a * e
+    # candidates first, then selections (branch free)
+    s = _clamp((b * f - c * e) / (1.0 if parallel else denom))
+    s = 0.0 if parallel else s
+    t = (b * s + f) * ie
+    s_low = _clamp(-c * ia)
+    s_high = _clamp((b - c) * ia)
+    s = s_low if t < 0.0 else s
+    s = s_high if t > 1.0 else s
+    t = _clamp(t)
+    s = s_low if point2 else s
+    t = 0.0 if point2 else t
+    if middle and parallel and not (point1 or point2):
+        low = max(0.0, min(-c * ia, (b - c) * ia))
+        high = min(1.0, max(-c * ia, (b - c) * ia))
+        if low <= high:
+            s = 0.5 * (low + high)
+            t = _clamp((b * s + f) * ie)
+    return s, t
+
+
+@njit(cache=True, inline="always")
+def _at(p, d, s):
+    return (p[0] + s * d[0], p[1] + s * d[1], p[2] + s * d[2])
+
+
+@njit(cache=True)
+def _segment_tables(nodes, velocities, start, bundle, width, thickness, mobility):
+    """Per segment one 64-byte row for the pair loops in each of two (S, 8) tables.
+
+    Geometry: first node p (3), direction d = second node - p (3), ``1 / |d|^2`` (0 for a
+    zero length) and half the thickness, negative where the bundle continues past the
+    second node. Motion: first node velocity (3), second minus first node velocity (3),
+    mobility and width."""
+    n = start.shape[0]
+    geometry = np.empty((n, 8))
+    motion = np.empty((n, 8))
+    for i in range(n):
+        first = start[i]
+        a = 0.0
+        for k in range(3):
+            geometry[i, k] = nodes[first, k]
+            d = nodes[first + 1, k] - nodes[first, k]
+            geometry[i, 3 + k] = d
+            a += d * d
+            motion[i, k] = velocities[first, k]
+            motion[i, 3 + k] = velocities[first + 1, k] - velocities[first, k]
+        geometry[i, 6] = 1.0 / a if a > 0.0 else 0.0
+        continues = i + 1 < n and bundle[i + 1] == bundle[i]
+        geometry[i, 7] = -0.5 * thickness[i] if continues else 0.5 * thickness[i]
+        motion[i, 6] = mobility[i]
+        motion[i, 7] = width[i]
+    return geometry, motion
+
+
+@njit(cache=True, inline="always")
+def _pair_geometry(table, i, j):
+    """``(s, t, w = c1 - c2, owned, d1, d2)`` of segments i, j; ``owned`` is False where a
+    closest point is the second node of a segment whose bundle continues there."""
+    p1 = (table[i, 0], table[i, 1], table[i, 2])
+    d1 = (table[i, 3], table[i, 4], table[i, 5])
+    p2 = (table[j, 0], table[j, 1], table[j, 2])
+    d2 = (table[j, 3], table[j, 4], table[j, 5])
+    s, t = _closest(p1, d1, table[i, 6], p2, d2, table[j, 6], True)
+    w = _minus(_at(p1, d1, s), _at(p2, d2, t))
+    owned = not (((s == 1.0) & (table[i, 7] < 0.0)) | ((t == 1.0) & (table[j, 7] < 0.0)))
+    return s, t, w, owned, d1, d2
+
+
+@njit(cache=True, inline="always")
+def _lubricated(g, table, i, j, lubrication, interaction_range):
+    """Whether the gap g lies in the lubrication range ``h_s = range max(d_b1, d_b2)``."""
+    reach = 2.0 * interaction_range * max(abs(table[i, 7]), abs(table[j, 7]))
+    return lubrication & (g < reach)
+
+
+@njit(cache=True)
+def _gaps_chunk(table, pairs, gap, acting, first, stop, lubrication, interaction_range):
+    """Gaps of the pairs ``first .. stop - 1`` into ``gap``; the pairs among them that
+    exert a force go to ``acting[first:]`` (as offsets from ``first``). Returns the numbers
+    of pairs that exert a force, of touching pairs and of invalid pairs (indices out of
+    range or i == j). Serial, so the helpers inline (the parallel loop is over chunks)."""
+    segments = table.shape[0]
+    n_active = 0
+    n_touching = 0
+    n_invalid = 0
+    for p in range(first, stop):
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        if (i < 0) | (j < 0) | (i >= segments) | (j >= segments) | (i == j):
+            n_invalid += 1
+            gap[p] = np.nan
+            continue
+        _, _, w, owned, _, _ = _pair_geometry(table, i, j)
+        g = math.sqrt(_dot(w, w)) - abs(table[i, 7]) - abs(table[j, 7])
+        g = g if owned else np.nan
+        gap[p] = g
+        acts = (g <= 0.0) | _lubricated(g, table, i, j, lubrication, interaction_range)
+        acting[first + n_active] = p - first
+        n_touching += np.int64(g <= 0.0)
+        n_active += np.int64(acts)
+    return n_active, n_touching, n_invalid
+
+
+@njit(parallel=True, cache=True)
+def _gaps(table, pairs, lubrication, interaction_range):
+    """Gap (P,) of every pair, the pairs that exert a force (P,) int32, each chunk's at the
+    start of its range (see :func:`_gaps_chunk`), and per chunk the counts of
+    :func:`_gaps_chunk`."""
+    count = pairs.shape[0]
+    chunks = (count + _CHUNK - 1) // _CHUNK
+    gap = np.empty(count)
+    acting = np.empty(count, dtype=np.int32)
+    active = np.zeros(chunks, dtype=np.int64)
+    touching = np.zeros(chunks, dtype=np.int64)
+    invalid = np.zeros(chunks, dtype=np.int64)
+    for chunk in prange(chunks):
+        first = chunk * _CHUNK
+        stop = min(count, first + _CHUNK)
+        n_active, n_touching, n_invalid = _gaps_chunk(
+            table, pairs, gap, acting, first, stop, lubrication, interaction_range
+        )
+        active[chunk] = n_active
+        touching[chunk] = n_touching
+        invalid[chunk] = n_invalid
+    return gap, acting, active, touching, invalid
+
+
+@njit(cache=True, inline="always")
+def _normal(w, d1, d2):
+    """Unit vector along w, else along d1 x d2, else any unit normal of d1."""
+    norm = math.sqrt(_dot(w, w))
+    if norm > 0.0:
+        return (w[0] / norm, w[1] / norm, w[2] / norm)
+    v = _cross(d1, d2)
+    norm = math.sqrt(_dot(v, v))
+    if norm <= _EPS * math.sqrt(_dot(d1, d1) * _dot(d2, d2)):
+        ax, ay, az = abs(d1[0]), abs(d1[1]), abs(d1[2])
+        if ax <= ay and ax <= az:
+            v = (0.0, -d1[2], d1[1])
+        elif ay <= az:
+            v = (d1[2], 0.0, -d1[0])
+        else:
+            v = (-d1[1], d1[0], 0.0)
+        norm = math.sqrt(_dot(v, v))
+    if norm == 0.0:
+        return (0.0, 0.0, 1.0)
+    return (v[0] / norm, v[1] / norm, v[2] / norm)
+
+
+@njit(cache=True, inline="always")
+def _cross(u, v):
+    return (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
+
+
+@njit(cache=True, inline="always")
+def _velocity(motion, i, s):
+    """Velocity (3-tuple) of segment i at parameter s, linear between its nodes."""
+    return (
+        motion[i, 0] + s * motion[i, 3],
+        motion[i, 1] + s * motion[i, 4],
+        motion[i, 2] + s * motion[i, 5],
+    )
+
+
+@njit(cache=True)
+def _acting_counts(pairs, gap, acting, chunk_start, segments):
+    """Pairs that exert a force on each segment (S,), from the chunk lists of :func:`_gaps`."""
+    counts = np.zeros(segments)
+    for chunk in range(chunk_start.shape[0] - 1):
+        first = chunk * _CHUNK
+        for q in range(first, first + chunk_start[chunk + 1] - chunk_start[chunk]):
+            p = first + acting[q]
+            counts[pairs[p, 0]] += 1.0
+            counts[pairs[p, 1]] += 1.0
+    return counts
+
+
+@njit(cache=True, inline="always")
+def _pair_force(table, motion, viscosity, counts, i, j, g, law, dt):
+    """``(s, t, f)``: closest-point parameters and the force (3-tuple, N) on segment i."""
+    stiffness, friction, lubrication, gap_star0, interaction_range, velocity_scale = law
+    s, t, w, _, d1, d2 = _pair_geometry(table, i, j)
+    n = _normal(w, d1, d2)
+    dv = _minus(_velocity(motion, i, s), _velocity(motion, j, t))
+    dvn = _dot(dv, n)
+    dvt = (dv[0] - dvn * n[0], dv[1] - dvn * n[1], dv[2] - dvn * n[2])
+    sliding = math.sqrt(_dot(dvt, dvt))
+    mobility_sum = counts[i] * motion[i, 6] + counts[j] * motion[j, 6]
+    normal = 0.0
+    tangential = 0.0
+    if g <= 0.0:
+        normal = -min(stiffness, 1.0 / (dt * mobility_sum)) * g
+        tangential = friction * normal / max(sliding, velocity_scale)
+    if _lubricated(g, table, i, j, lubrication, interaction_range):
+        cross = _cross(d1, d2)
+        a = _dot(d1, d1)
+        e = _dot(d2, d2)
+        length = math.sqrt(min(a, e))
+        sin_psi = math.sqrt(_dot(cross, cross) / (a * e))
+        d_a = min(motion[i, 7], motion[j, 7])
+        area = d_a * length if sin_psi * length <= d_a else d_a * d_a / sin_psi
+        d_b = abs(table[i, 7]) + abs(table[j, 7])
+        g_star = max(g / d_b, 0.0)
+        sheared_gap = d_b * (g_star + gap_star0 * math.exp(-g_star / gap_star0))
+        tangential += 0.5 * (viscosity[i] + viscosity[j]) * area / sheared_gap
+    tangential = min(tangential, 0.5 / mobility_sum)
+    f = (
+        normal * n[0] - tangential * dvt[0],
+        normal * n[1] - tangential * dvt[1],
+        normal * n[2] - tangential * dvt[2],
+    )
+    return s, t, f
+
+
+@njit(cache=True)
+def _forces_chunk(
+    table, motion, start, viscosity, counts, pairs, gap, acting, law, dt, first, acting_count,
+    o, ids, values,
+):  # fmt: skip
+    """Records of the ``acting_count`` pairs ``first + acting[first:]`` that exert a force,
+    written from row ``o`` on: ``ids`` (i, j, first node of i, first node of j), ``values``
+    (s, t, force on segment i (3), 1 if touching else 0). Serial, so the helpers inline."""
+    for q in range(first, first + acting_count):
+        p = first + acting[q]
+        i, j = pairs[p, 0], pairs[p, 1]
+        g = gap[p]
+        s, t, f = _pair_force(table, motion, viscosity, counts, i, j, g, law, dt)
+        ids[o, 0] = i
+        ids[o, 1] = j
+        ids[o, 2] = start[i]
+        ids[o, 3] = start[j]
+        values[o, 0] = s
+        values[o, 1] = t
+        values[o, 2] = f[0]
+        values[o, 3] = f[1]
+        values[o, 4] = f[2]
+        values[o, 5] = 1.0 if g <= 0.0 else 0.0
+        o += 1
+
+
+@njit(parallel=True, cache=True)
+def _active_forces(
+    table, motion, start, viscosity, counts, pairs, gap, acting, chunk_start, law, dt
+):
+    """:func:`_forces_chunk` over all chunks; chunk ``c`` writes from ``chunk_start[c]`` on."""
+    total = chunk_start[-1]
+    ids = np.empty((total, 4), dtype=np.int64)
+    values = np.empty((total, 6))
+    for chunk in prange(chunk_start.shape[0] - 1):
+        first = chunk * _CHUNK
+        _forces_chunk(
+            table, motion, start, viscosity, counts, pairs, gap, acting, law, dt, first,
+            chunk_start[chunk + 1] - chunk_start[chunk], chunk_start[chunk], ids, values,
+        )  # fmt: skip
+    return ids, values
+
+
+@njit(cache=True)
+def _scatter(node_count, segments, ids, values):
+    """Node forces (N, 3) and touching partners per segment (S,) from the records of
+    :func:`_active_forces`; serial, so race free and independent of the thread count."""
+    out = np.zeros((node_count, 3))
+    contacts = np.zeros(segments, dtype=np.int32)
+    for o in range(ids.shape[0]):
+        a, b = ids[o, 2], ids[o, 3]
+        s, t = values[o, 0], values[o, 1]
+        for k in range(3):
+            f = values[o, 2 + k]
+            out[a, k] += (1.0 - s) * f
+            out[a + 1, k] += s * f
+            out[b, k] -= (1.0 - t) * f
+            out[b + 1, k] -= t * f
+        touching = np.int32(values[o, 5])
+        contacts[ids[o, 0]] += touching
+        contacts[ids[o, 1]] += touching
+    return out, contacts
+
+
+@njit(cache=True)
+def _closest_batch(p1, q1, p2, q2):
+    count = p1.shape[0]
+    s = np.empty(count)
+    t = np.empty(count)
+    distance = np.empty(count)
+    for k in range(count):
+        a1 = (p1[k, 0], p1[k, 1], p1[k, 2])
+        a2 = (p2[k, 0], p2[k, 1], p2[k, 2])
+        d1 = _minus((q1[k, 0], q1[k, 1], q1[k, 2]), a1)
+        d2 = _minus((q2[k, 0], q2[k, 1], q2[k, 2]), a2)
+        a = _dot(d1, d1)
+        e = _dot(d2, d2)
+        inv_a = 1.0 / a if a > 0.0 else 0.0
+        inv_e = 1.0 / e if e > 0.0 else 0.0
+        s[k], t[k] = _closest(a1, d1, inv_a, a2, d2, inv_e, False)
+        w = _minus(_at(a1, d1, s[k]), _at(a2, d2, t[k]))
+        distance[k] = math.sqrt(_dot(w, w))
+    return s, t, distance
+
+
+def closest_points(p1: ArrayLike, q1: ArrayLike, p2: ArrayLike, q2: ArrayLike) -> ClosestPoints:
+    """Closest points of the segment pairs [p1, q1], [p2, q2] (5.44; Ericson 2005, 5.1.9).
+
+    ``p1, q1, p2, q2`` (..., 3) end points in m, broadcast against each other. Returns
+    ``s, t`` (...) in [0, 1] and the distance (...) in m; for parallel segments ``s`` is
+    the start of the overlap (the kernel the contact forces use then takes its middle).
+    """
+    arrays = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (p1, q1, p2, q2)))
+    shape = arrays[0].shape
+    if len(shape) < 1 or shape[-1] != 3:
+        raise ValueError(f"segment end points must have shape (..., 3), got {shape}")
+    flat = [np.ascontiguousarray(x.reshape(-1, 3)) for x in arrays]
+    s, t, distance = _closest_batch(*flat)
+    return ClosestPoints(s.reshape(shape[:-1]), t.reshape(shape[:-1]), distance.reshape(shape[:-1]))
+
+
+def _per_segment(name: str, value: ArrayLike, count: int, low: float, *, closed: bool):
+    values = np.ascontiguousarray(value, dtype=float)
+    if values.shape != (count,):
+        raise ValueError(f"{name} must have shape ({count},), got {values.shape}")
+    ok = np.isfinite(values) & ((values >= low) if closed else (values > low))
+    if not np.all(ok):
+        bracket = "[" if closed else "("
+        raise ValueError(
+            f"{name} = {float(values[~ok][0])!r} is outside the allowed range "
+            f"{bracket}{low:g}, inf)"
+        )
+    return values
+
+
+def _integers(name: str, value: ArrayLike, shape: tuple[int, ...] | None, ndim: int):
+    array = np.asarray(value)
+    if array.ndim != ndim or (shape is not None and array.shape != shape):
+        want = shape if shape is not None else "(P, 2)"
+        raise ValueError(f"{name} must have shape {want}, got {array.shape}")
+    if array.size and not np.issubdtype(array.dtype, np.integer):
+        raise ValueError(f"{name} must hold integers, got {array.dtype}")
+    return np.ascontiguousarray(array, dtype=np.int64)
+
+
+def contact_forces(
+    nodes: ArrayLike,
+    velocities: ArrayLike,
+    segment_start: ArrayLike,
+    segment_bundle: ArrayLike,
+    width: ArrayLike,
+    thickness: ArrayLike,
+    viscosity: ArrayLike,
+    mobility: ArrayLike,
+    pairs: ArrayLike,
+    law: ContactLaw,
+    dt: float,
+) -> ContactResult:
+    """Contact forces of the candidate pairs (thesis 5.23 - 5.41, see the module docstring).
+
+    Parameters
+    ----------
+    nodes, velocities : (N, 3) node positions (m) and velocities (m/s).
+    segment_start : (S,) first node of each segment (its second node is the next one).
+    segment_bundle : (S,) bundle of each segment (segments of a bundle are consecutive).
+    width, thickness : (S,) cross-section width d_a and thickness d_b (m, > 0).
+    viscosity : (S,) paste viscosity at each segment (Pa s, >= 0).
+    mobility : (S,) segment mobility (m/(N s), > 0): velocity per force of the overdamped
+        step, used by the stability caps.
+    pairs : (P, 2) candidate segment pairs, e.g. from
+        :class:`~smcsim.bundles.neighbours.SegmentNeighbours`.
+    law : the contact parameters.
+    dt : time step (s, > 0).
+
+    Returns
+    -------
+    ContactResult with the node forces (N, 3), the counts and the gap (P,) of every pair.
+    """
+    nodes = np.ascontiguousarray(nodes, dtype=float)
+    if nodes.ndim != 2 or nodes.shape[1] != 3 or not np.all(np.isfinite(nodes)):
+        raise ValueError(f"nodes must be a finite array of shape (N, 3), got {nodes.shape}")
+    velocities = np.ascontiguousarray(velocities, dtype=float)
+    if velocities.shape != nodes.shape or not np.all(np.isfinite(velocities)):
+        raise ValueError(
+            f"velocities must be a finite array of shape {nodes.shape}, got {velocities.shape}"
+        )
+    start = _integers("segment_start", segment_start, None, 1)
+    segments = len(start)
+    if segments and (start.min() < 0 or start.max() + 1 >= len(nodes)):
+        raise ValueError(
+            f"segment_start must lie in [0, {len(nodes) - 2}] for {len(nodes)} nodes, got "
+            f"{int(start.min())} .. {int(start.max())}"
+        )
+    bundle = _integers("segment_bundle", segment_bundle, (segments,), 1)
+    width = _per_segment("width", width, segments, 0.0, closed=False)
+    thickness = _per_segment("thickness", thickness, segments, 0.0, closed=False)
+    viscosity = _per_segment("viscosity", viscosity, segments, 0.0, closed=True)
+    mobility = _per_segment("mobility", mobility, segments, 0.0, closed=False)
+    pairs = _integers("pairs", pairs, None, 2)
+    if pairs.shape[1:] != (2,):
+        raise ValueError(f"pairs must have shape (P, 2), got {pairs.shape}")
+    if not isinstance(law, ContactLaw):
+        raise TypeError(f"law must be a ContactLaw, got {type(law).__name__}")
+    _check("contact_forces", "dt", float(dt), 0.0, closed=False)
+    parameters = (
+        law.stiffness,
+        law.friction,
+        law.lubrication,
+        law.gap_star0,
+        law.interaction_range,
+        law.velocity_scale,
+    )
+    with batch_threads(len(pairs)):
+        table, motion = _segment_tables(
+            nodes, velocities, start, bundle, width, thickness, mobility
+        )
+        gap, acting, active, touching, invalid = _gaps(
+            table, pairs, law.lubrication, law.interaction_range
+        )
+        if invalid.sum():
+            bad = pairs[(pairs.min(axis=1) < 0) | (pairs.max(axis=1) >= segments)]
+            bad = bad if len(bad) else pairs[pairs[:, 0] == pairs[:, 1]]
+            raise ValueError(
+                f"pairs must hold two different segments in [0, {segments - 1}], got "
+                f"{bad[0].tolist()}"
+            )
+        chunk_start = np.zeros(len(active) + 1, dtype=np.int64)
+        np.cumsum(active, out=chunk_start[1:])
+        counts = _acting_counts(pairs, gap, acting, chunk_start, segments)
+        ids, values = _active_forces(
+            table,
+            motion,
+            start,
+            viscosity,
+            counts,
+            pairs,
+            gap,
+            acting,
+            chunk_start,
+            parameters,
+            float(dt),
+        )
+    forces, contacts = _scatter(len(nodes), segments, ids, values)
+    return ContactResult(
+        forces=forces,
+        pair_count=int(chunk_start[-1]),
+        contacts_per_segment=contacts,
+        touching_pairs=int(touching.sum()),
+        gap=gap,
+    )
