@@ -98,6 +98,16 @@ def test_bad_bundle_specs_name_the_field(field, kwargs, match):
         BundleSpec(**values)
 
 
+def test_uncut_bundles_lie_wholly_inside_and_too_long_ones_are_an_error():
+    spec = BundleSpec(length=0.01, elements=4, volume_fraction=0.01, area=AREA_02, cut=False)
+    bundles, _ = generate_bundles([_stack()], spec, seed=0)
+    assert np.all(bundles.nodes >= 0.0) and np.all(bundles.nodes <= [0.05, 0.05, 0.005])
+    np.testing.assert_allclose(bundles.bundle_lengths(), 0.01, rtol=1e-12)
+    long = BundleSpec(length=0.2, elements=4, volume_fraction=0.01, area=AREA_02, cut=False)
+    with pytest.raises(ValueError, match="diagonal"):
+        generate_bundles([_stack()], long, seed=0)
+
+
 def test_unreachable_volume_fraction_is_an_error():
     spec = BundleSpec(length=0.025, elements=1, volume_fraction=1e-6, area=AREA_02)
     with pytest.raises(ValueError, match="volume_fraction"):

@@ -123,7 +123,7 @@ def test_unknown_key_names_key_and_allowed_keys(tmp_path):
         ({"orientation": {"closure": "IBOF"}}, "unknown closure 'IBOF'; allowed: linear"),
         ({"fibers": {"initial_orientation": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}}, "trace"),
         ({"run": {"outputs": 1}}, "run.outputs = 1: Input should be greater than or equal to 2"),
-        ({"solver": "bundles"}, "solver = 'bundles': allowed: orientation, rheometer, flow"),
+        ({"solver": "patch"}, "solver = 'patch': allowed: orientation, rheometer, flow, bundles"),
         ({"extra": 1}, "extra = 1: unknown key; allowed keys: name, solver, flow"),
     ],
 )
@@ -146,7 +146,7 @@ def test_invalid_toml_and_missing_file(tmp_path):
         load_case(path)
     with pytest.raises(CaseError, match="does not exist"):
         load_case(tmp_path / "missing.toml")
-    with pytest.raises(CaseError, match="built-in cases: jeffery_orbit"):
+    with pytest.raises(CaseError, match="built-in cases: bundle_shear, jeffery_orbit"):
         load_case("no_such_case")
 
 

@@ -60,6 +60,9 @@ class BundleSpec:
         youngs_modulus: axial modulus ``E`` (Pa, > 0); glass 72 GPa.
         initial_orientation: ``A0``, a state name (``planar_isotropic``, ``isotropic``,
             ``unidirectional``) or a (3, 3) orientation tensor.
+        cut: delete the elements outside the stack (thesis 5.1.2); ``False`` keeps only
+            bundles that lie wholly inside (then a bundle longer than the stack's diagonal
+            is an error).
     """
 
     length: float
@@ -69,6 +72,7 @@ class BundleSpec:
     width: float | None = None
     youngs_modulus: float = 72.0e9
     initial_orientation: str | tuple = "planar_isotropic"
+    cut: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "length", _positive("length", self.length))
@@ -160,6 +164,9 @@ def _place(spec: BundleSpec, low: np.ndarray, high: np.ndarray, rng, count: int)
     nodes = relative + shift[:, None, :]
     midpoints = 0.5 * (nodes[:, 1:] + nodes[:, :-1])
     keep = np.all((midpoints >= low) & (midpoints <= high), axis=2)
+    if not spec.cut:
+        inside = np.all((nodes >= low) & (nodes <= high), axis=(1, 2))
+        keep &= inside[:, None]
     start, kept = _longest_run(keep)
     return nodes, start, kept
 
@@ -202,6 +209,13 @@ def generate_bundles(
         stack_volume = float(np.prod(high - low))
         target = spec.volume_fraction * stack_volume
         element = spec.length / spec.elements
+        diagonal = float(np.linalg.norm(high - low))
+        if not spec.cut and spec.length > diagonal:
+            raise ValueError(
+                f"BundleSpec.length = {spec.length!r} m exceeds the diagonal {diagonal:.6g} m "
+                f"of stack {number} and cut = False; the allowed range is (0, {diagonal:.6g}]"
+                " (or allow cutting)"
+            )
         if spec.area * element > target:
             raise ValueError(
                 f"BundleSpec.volume_fraction = {spec.volume_fraction!r} of stack {number} "

@@ -530,12 +530,14 @@ class BundleLineConfig(_BundleShape):
 
 class BundleStackConfig(_BundleShape):
     """A stack box filled with generated bundles (thesis 5.1.2): ``origin``, ``size`` (m),
-    target ``volume_fraction``, ``initial_orientation`` (a state name)."""
+    target ``volume_fraction``, ``initial_orientation`` (a state name), ``cut`` (delete
+    the elements outside the box; false: only bundles wholly inside)."""
 
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
     size: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.05, 0.05, 0.005)
     volume_fraction: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.01
     initial_orientation: str = "planar_isotropic"
+    cut: bool = True
 
     @field_validator("initial_orientation")
     @classmethod

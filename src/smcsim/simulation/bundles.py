@@ -124,6 +124,7 @@ def _stack_bundles(case: BundleCase) -> tuple[Bundles, dict]:
             width=s.width,
             youngs_modulus=s.youngs_modulus,
             initial_orientation=s.initial_orientation,
+            cut=s.cut,
         )
         for s in case.stack
     ]
