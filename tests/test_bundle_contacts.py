@@ -1,7 +1,8 @@
 """Bundle-bundle contacts (thesis 5.23 - 5.44): the midpoint cell list against brute force and
-scipy's cKDTree, exact segment closest points against segment_closest_points and a direct
-minimisation, and the contact forces (penalty, stability cap, Coulomb friction, lubrication,
-tangential cap, Newton's third law) in configurations with known answers.
+scipy's cKDTree, the segment-distance list against brute force, exact segment closest points
+against segment_closest_points and a direct minimisation, and the contact forces (penalty,
+stability cap, Coulomb friction, lubrication, tangential cap, Newton's third law) in
+configurations with known answers.
 """
 
 import numpy as np
@@ -153,6 +154,166 @@ def test_segment_neighbours_rejects_bad_arrays():
         neighbours.pairs(np.zeros((4, 3)), np.zeros(4))
     with pytest.raises(ValueError, match=r"shape \(4,\)"):
         neighbours.pairs(np.zeros((4, 3)), np.zeros(3, dtype=int))
+
+
+# --------------------------------------------------------------------------------------
+# Segment-distance list
+
+
+def chain_segments(bundles: int, step: float, box: float, seed: int, flat: float = 1.0):
+    """Nodes of random-walk chains of 1 .. 5 segments (``step`` long) in a cube (z scaled by
+    ``flat``): end points (S, 3) twice, the first node of each segment and its bundle."""
+    rng = np.random.default_rng(seed)
+    sizes = rng.integers(1, 6, size=bundles)
+    counts = sizes + 1
+    steps = rng.normal(size=(counts.sum(), 3))
+    steps[:, 2] *= flat
+    steps *= step / np.linalg.norm(steps, axis=1, keepdims=True)
+    offsets = np.r_[0, np.cumsum(counts)]
+    steps[offsets[:-1]] = rng.random((bundles, 3)) * box * [1.0, 1.0, flat]
+    nodes = np.cumsum(steps, axis=0)
+    nodes -= np.repeat(nodes[offsets[:-1]] - steps[offsets[:-1]], counts, axis=0)
+    last = np.zeros(len(nodes), dtype=bool)
+    last[offsets[1:] - 1] = True
+    start = np.flatnonzero(~last)
+    return nodes, start, np.repeat(np.arange(bundles), sizes)
+
+
+def brute_force_segment_pairs(starts, ends, bundle, reach):
+    """All pairs i < j whose segments are within ``reach`` (segment_closest_points), chain
+    neighbours excluded."""
+    i, j = np.triu_indices(len(starts), k=1)
+    distance = segment_closest_points(starts[i], ends[i], starts[j], ends[j]).dist
+    return without_chain_neighbours(np.stack([i, j], axis=1)[distance <= reach], bundle)
+
+
+@pytest.mark.parametrize(("seed", "flat"), [(0, 1.0), (1, 1.0), (2, 0.05), (3, 0.0)])
+def test_segment_pairs_equal_brute_force_with_chains(seed, flat):
+    """Random chains (3D, nearly planar, planar): the pairs equal all pairs i < j whose
+    segments are within the reach, chain neighbours excluded and segments two apart in one
+    bundle included."""
+    nodes, start, bundle = chain_segments(150, step=0.6, box=4.0, seed=seed, flat=flat)
+    starts, ends = nodes[start], nodes[start + 1]
+    reach = 0.2 + 0.1 * seed
+    neighbours = SegmentNeighbours(1.0, skin=0.1)
+    found = neighbours.segment_pairs(starts, ends, bundle, reach)
+    expected = brute_force_segment_pairs(starts, ends, bundle, reach)
+    assert len(expected) > 100
+    assert_same_pairs(found, expected)
+    same = bundle[found[:, 0]] == bundle[found[:, 1]]
+    assert np.any(same & (found[:, 1] - found[:, 0] >= 2)), "same-bundle pairs not exercised"
+    assert neighbours.rebuilds == 1
+    assert neighbours.stored_segment_pairs >= len(found)
+    assert neighbours.stored_pairs == 0
+
+
+def test_segment_list_stays_exact_below_half_the_skin_and_rebuilds_above():
+    """Node moves below skin/2 reuse the stored list (no rebuild) and stay exact; one node
+    moved further, another reach, segment count or bundle numbering rebuild; builds of the
+    midpoint list count too and leave the segment list stored."""
+    rng = np.random.default_rng(8)
+    nodes, start, bundle = chain_segments(200, step=0.5, box=5.0, seed=8)
+    reach, skin = 0.3, 0.2
+    neighbours = SegmentNeighbours(1.0, skin)
+
+    def check(moved, reach=reach, bundle=bundle, start=start):
+        found = neighbours.segment_pairs(moved[start], moved[start + 1], bundle, reach)
+        expected = brute_force_segment_pairs(moved[start], moved[start + 1], bundle, reach)
+        assert_same_pairs(found, expected)
+
+    check(nodes)
+    assert neighbours.rebuilds == 1
+    stored = neighbours.stored_segment_pairs
+    for _ in range(3):
+        move = rng.normal(size=nodes.shape)
+        move *= 0.49 * skin / 2 / np.linalg.norm(move, axis=1, keepdims=True)
+        moved = nodes + move
+        check(moved)
+        assert neighbours.rebuilds == 1 and neighbours.stored_segment_pairs == stored
+    neighbours.pairs((moved[start] + moved[start + 1]) / 2, bundle)
+    assert neighbours.rebuilds == 2
+    check(moved)
+    assert neighbours.rebuilds == 2
+    moved = moved.copy()
+    moved[start[17] + 1] = nodes[start[17] + 1] + [0.0, 0.51 * skin, 0.0]
+    check(moved)
+    assert neighbours.rebuilds == 3
+    check(moved, reach=0.25)
+    assert neighbours.rebuilds == 4
+    check(moved, reach=0.25, bundle=bundle[:-3], start=start[:-3])
+    assert neighbours.rebuilds == 5
+    singles = np.arange(len(start))
+    check(moved, reach=0.25, bundle=singles)
+    assert neighbours.rebuilds == 6
+
+
+def test_segment_list_keeps_pairs_within_reach_plus_skin():
+    """Parallel segments reach + 0.9 skin apart at the build, each moved 0.46 skin towards
+    the other (end points below skin/2): now reach - 0.02 skin apart, returned without a
+    rebuild; moved apart again they drop out."""
+    reach, skin = 0.3, 0.1
+    gap = reach + 0.9 * skin
+    starts = np.array([[0.0, 0.0, 0.0], [0.2, 0.0, gap]])
+    ends = starts + np.array([1.0, 0.0, 0.0])
+    bundle = np.array([0, 1])
+    neighbours = SegmentNeighbours(1.0, skin)
+    assert neighbours.segment_pairs(starts, ends, bundle, reach).shape == (0, 2)
+    assert neighbours.stored_segment_pairs == 1
+    shift = np.array([[0.0, 0.0, 0.46 * skin], [0.0, 0.0, -0.46 * skin]])
+    found = neighbours.segment_pairs(starts + shift, ends + shift, bundle, reach)
+    np.testing.assert_array_equal(found, [[0, 1]])
+    assert neighbours.segment_pairs(starts, ends, bundle, reach).shape == (0, 2)
+    assert neighbours.rebuilds == 1
+
+
+def test_segment_pairs_degenerate_sets():
+    """No segments, one segment, point segments, coincident segments, touching segments at
+    reach 0, a straight chain (segments two apart are one segment length apart) and a wide
+    sparse set."""
+    neighbours = SegmentNeighbours(1.0)
+    empty = np.zeros((0, 3))
+    assert neighbours.segment_pairs(empty, empty, np.zeros(0, int), 0.1).shape == (0, 2)
+    one = np.zeros((1, 3))
+    assert neighbours.segment_pairs(one, one + 1.0, np.zeros(1, int), 0.1).shape == (0, 2)
+    points = np.zeros((4, 3))
+    found = neighbours.segment_pairs(points, points, np.array([0, 0, 1, 1]), 0.0)
+    assert_same_pairs(found, np.array([[0, 2], [0, 3], [1, 2], [1, 3]]))
+    starts = np.array([[-1.0, 0, 0], [0, -1, 0], [0, -1, 0.5], [5, 5, 5]])
+    ends = np.array([[1.0, 0, 0], [0, 1, 0], [0, 1, 0.5], [5, 5, 5]])
+    found = neighbours.segment_pairs(starts, ends, np.arange(4), 0.0)
+    assert_same_pairs(found, np.array([[0, 1]]))
+    chain = np.zeros((7, 3))
+    chain[:, 0] = np.arange(7) * 0.1
+    found = neighbours.segment_pairs(chain[:-1], chain[1:], np.zeros(6, int), 0.15)
+    assert_same_pairs(found, np.array([[i, i + 2] for i in range(4)]))
+    sparse = np.array([[0.0, 0, 0], [0.5, 0, 0], [1e6, 0, 0], [1e6, 0.9, 0]])
+    found = neighbours.segment_pairs(sparse, sparse + np.array([0.0, 0.0, 1.0]), np.arange(4), 0.9)
+    assert_same_pairs(found, np.array([[0, 1], [2, 3]]))
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"starts": np.zeros((4, 2))}, r"starts must have shape \(S, 3\), got \(4, 2\)"),
+        ({"ends": np.zeros((3, 3))}, r"ends must have shape \(4, 3\), got \(3, 3\)"),
+        ({"starts": np.full((4, 3), np.nan)}, r"starts must be finite, got \[nan, nan, nan\]"),
+        ({"ends": np.full((4, 3), np.inf)}, "ends must be finite"),
+        ({"segment_bundle": np.zeros(4)}, r"segment_bundle must be an integer array of shape"),
+        ({"segment_bundle": np.zeros(3, int)}, r"shape \(4,\)"),
+        ({"reach": -0.1}, r"SegmentNeighbours.reach = -0.1 is outside the allowed range \[0, inf"),
+        ({"reach": np.nan}, r"SegmentNeighbours.reach = nan is outside the allowed range"),
+        ({"reach": np.inf}, r"SegmentNeighbours.reach = inf"),
+        ({"reach": "1"}, r"SegmentNeighbours.reach = '1' must be a real number"),
+        ({"reach": True}, r"SegmentNeighbours.reach = True must be a real number"),
+    ],
+)
+def test_segment_pairs_reject_bad_input(change, message):
+    arguments = {"starts": np.zeros((4, 3)), "ends": np.ones((4, 3)),
+                 "segment_bundle": np.arange(4), "reach": 0.1} | change  # fmt: skip
+    neighbours = SegmentNeighbours(1.0)
+    with pytest.raises(ValueError, match=message):
+        neighbours.segment_pairs(**arguments)
+    assert neighbours.rebuilds == 0
 
 
 # --------------------------------------------------------------------------------------
@@ -490,6 +651,36 @@ def test_random_bundles_conserve_momentum_and_count_contacts_symmetrically(seed)
     assert_same_pairs(found, interacting)
     assert full.pair_count == result.pair_count == len(found)
     np.testing.assert_allclose(result.forces, full.forces, rtol=1e-9, atol=1e-12 * scale)
+
+
+@pytest.mark.parametrize("seed", [23, 24])
+def test_segment_pairs_give_the_forces_of_the_midpoint_candidates(seed):
+    """Random chains of unequal thickness: the segment pairs within reach = max d_b (1 +
+    interaction_range) hold every interacting pair, so the forces and counts equal those of
+    the midpoint candidates (cutoff l + d_b + h_s), with far fewer pairs; also after moves
+    below skin/2 that reuse the stored list."""
+    arguments = random_bundles(seed)
+    nodes, start, bundle = (arguments[k] for k in ("nodes", "segment_start", "segment_bundle"))
+    law = ContactLaw()
+    reach = float(arguments["thickness"].max()) * (1.0 + law.interaction_range)
+    neighbours = SegmentNeighbours(1 * MM + 2 * 0.25 * MM, 0.1 * MM)
+    rng = np.random.default_rng(seed)
+    for step in range(2):
+        if step:
+            move = rng.normal(size=nodes.shape)
+            nodes = nodes + 0.049 * MM * move / np.linalg.norm(move, axis=1, keepdims=True)
+        arguments["nodes"] = nodes
+        candidates = neighbours.pairs((nodes[start] + nodes[start + 1]) / 2, bundle)
+        pairs = neighbours.segment_pairs(nodes[start], nodes[start + 1], bundle, reach)
+        assert 3 * len(pairs) < len(candidates)
+        reference = contact_forces(**arguments, pairs=candidates, law=law, dt=1e-3)
+        result = contact_forces(**arguments, pairs=pairs, law=law, dt=1e-3)
+        assert result.pair_count == reference.pair_count > 100
+        assert result.touching_pairs == reference.touching_pairs
+        np.testing.assert_array_equal(result.contacts_per_segment, reference.contacts_per_segment)
+        scale = np.abs(reference.forces).max()
+        np.testing.assert_allclose(result.forces, reference.forces, rtol=1e-9, atol=1e-12 * scale)
+    assert neighbours.rebuilds == 2
 
 
 def lubrication_range(pairs, thickness, law):

@@ -192,3 +192,39 @@ def test_cli_bundles_runs_a_case_file(tmp_path):
     assert (tmp_path / "r" / "bundles.pvd").is_file()
     wrong = CliRunner().invoke(app, ["bundles", "linear_compression_3d"])
     assert wrong.exit_code != 0 and "bundles case" in wrong.output
+
+
+def test_bundles_ride_a_3d_flow_run_inside_its_mold(tmp_path):
+    """One-way coupling to the 3D solver's output: linear_compression_3d run to a 4 mm gap
+    (plug flow, x(t) = x0 h0 / h(t)), then bundles driven by its fields.pvd inside the
+    case's mold. A bundle at x0 = 30 mm ends at 30 x 5 / 4 = 37.5 mm (within 3 %: the
+    frames are 0.1 s apart and the Gaussian average smooths the front), its nodes stay
+    between the plates, and a bundle at 45 degrees turns towards x."""
+    from smcsim.simulation.flow import run_flow_case
+
+    flow_case = load_case(
+        "linear_compression_3d", {"run.final_gap": 0.004, "run.output_interval": 0.1}
+    )
+    run_flow_case(flow_case, tmp_path / "flow")
+    case = load_case(
+        "bundle_shear",
+        {"flow": {"kind": "grid", "path": str(tmp_path / "flow" / "fields.pvd"),
+                  "flow_case": "linear_compression_3d"},
+         "line": [{"center": [0.03, 0.025, 0.0025], "angle": 0.0, "length": 0.005,
+                   "elements": 4, "area": 3.1416e-8},
+                  {"center": [0.02, 0.025, 0.004], "angle": 45.0, "length": 0.005,
+                   "elements": 4, "area": 3.1416e-8}],
+         "run.end_time": 0.59, "run.max_step": 0.005, "run.output_interval": 0.59},
+    )  # fmt: skip
+    result = run_bundle_case(case, tmp_path / "bundles")
+    mesh = read_vtp(tmp_path / "bundles" / "bundles" / "bundles_00001.vtp")
+    nodes = mesh.points
+    first = nodes[:5]
+    assert first[:, 0].mean() == pytest.approx(0.03 * 0.005 / (0.005 - 1.667e-3 * 0.59), rel=0.03)
+    gap = 0.005 - 1.667e-3 * 0.59
+    half = 0.5 * 0.2e-3
+    assert nodes[:, 2].min() >= half - 1e-12 and nodes[:, 2].max() <= gap - half + 1e-12
+    second = nodes[5:]
+    e = second[-1] - second[0]
+    assert abs(np.degrees(np.arctan2(e[1], e[0]))) < 40.0
+    assert result.summary["bundle_count"] == 2

@@ -23,7 +23,11 @@ and no unresisted zig-zag mode exists (drag lumped at segment centres has one).
 Grid coupling (5.16, 5.17, 5.21): the fluid velocity at a point ``x_j`` is the Gaussian
 average over the cells ``i`` with fill > 1/2 whose centres lie within ``l`` of it,
 ``u_j = sum_i w_ij v_i / W_j``, ``w_ij = exp(-9/2 |x_i - x_j|^2 / l^2)``,
-``W_j = sum_i w_ij``; a bundle force ``F_j`` returns to the fluid as the body force
+``W_j = sum_i w_ij``. [smcsim choice] Along an axis whose cell size exceeds ``l`` the
+kernel length is that cell size (``r^2 / l^2`` becomes ``sum_a (dx_a / l_a)^2`` with
+``l_a = max(l, spacing_a)``), so a point inside an active cell always sees it, also on
+grids one cell across; for cells smaller than ``l`` this is the thesis's kernel. A bundle
+force ``F_j`` returns to the fluid as the body force
 ``f_hat_i = -(1/V_i) sum_j (w_ij / W_j) F_j`` (N/m^3), so that
 ``sum_i V_i f_hat_i = -sum_j F_j`` exactly. SI units throughout.
 """
@@ -169,6 +173,11 @@ def _index_range(x, radius, origin, spacing, count):
     return max(low, 0), min(high, count - 1)
 
 
+@numba.njit(cache=True, inline="always")
+def _kernel_lengths(r, spacing):
+    return max(r, spacing[0]), max(r, spacing[1]), max(r, spacing[2])
+
+
 @numba.njit(parallel=True, cache=True)
 def _grid_sample(points, radius, origin, spacing, active, values):
     n = points.shape[0]
@@ -177,23 +186,23 @@ def _grid_sample(points, radius, origin, spacing, active, values):
     sampled = np.zeros((n, components))
     weight_sum = np.zeros(n)
     for j in numba.prange(n):
-        r = radius[j]
-        i0, i1 = _index_range(points[j, 0], r, origin[0], spacing[0], nx)
-        j0, j1 = _index_range(points[j, 1], r, origin[1], spacing[1], ny)
-        k0, k1 = _index_range(points[j, 2], r, origin[2], spacing[2], nz)
+        lx, ly, lz = _kernel_lengths(radius[j], spacing)
+        i0, i1 = _index_range(points[j, 0], lx, origin[0], spacing[0], nx)
+        j0, j1 = _index_range(points[j, 1], ly, origin[1], spacing[1], ny)
+        k0, k1 = _index_range(points[j, 2], lz, origin[2], spacing[2], nz)
         total = 0.0
         for i in range(i0, i1 + 1):
-            dx = origin[0] + (i + 0.5) * spacing[0] - points[j, 0]
+            dx = (origin[0] + (i + 0.5) * spacing[0] - points[j, 0]) / lx
             for jj in range(j0, j1 + 1):
-                dy = origin[1] + (jj + 0.5) * spacing[1] - points[j, 1]
+                dy = (origin[1] + (jj + 0.5) * spacing[1] - points[j, 1]) / ly
                 for k in range(k0, k1 + 1):
                     if not active[i, jj, k]:
                         continue
-                    dz = origin[2] + (k + 0.5) * spacing[2] - points[j, 2]
+                    dz = (origin[2] + (k + 0.5) * spacing[2] - points[j, 2]) / lz
                     d2 = dx * dx + dy * dy + dz * dz
-                    if d2 > r * r:
+                    if d2 > 1.0:
                         continue
-                    w = np.exp(-4.5 * d2 / (r * r))
+                    w = np.exp(-4.5 * d2)
                     total += w
                     for c in range(components):
                         sampled[j, c] += w * values[i, jj, k, c]
@@ -211,23 +220,23 @@ def _grid_spread(points, radius, origin, spacing, active, forces, weight_sum, ou
     for j in range(points.shape[0]):
         if weight_sum[j] <= 0.0:
             continue
-        r = radius[j]
-        i0, i1 = _index_range(points[j, 0], r, origin[0], spacing[0], nx)
-        j0, j1 = _index_range(points[j, 1], r, origin[1], spacing[1], ny)
-        k0, k1 = _index_range(points[j, 2], r, origin[2], spacing[2], nz)
+        lx, ly, lz = _kernel_lengths(radius[j], spacing)
+        i0, i1 = _index_range(points[j, 0], lx, origin[0], spacing[0], nx)
+        j0, j1 = _index_range(points[j, 1], ly, origin[1], spacing[1], ny)
+        k0, k1 = _index_range(points[j, 2], lz, origin[2], spacing[2], nz)
         scale = -1.0 / (volume * weight_sum[j])
         for i in range(i0, i1 + 1):
-            dx = origin[0] + (i + 0.5) * spacing[0] - points[j, 0]
+            dx = (origin[0] + (i + 0.5) * spacing[0] - points[j, 0]) / lx
             for jj in range(j0, j1 + 1):
-                dy = origin[1] + (jj + 0.5) * spacing[1] - points[j, 1]
+                dy = (origin[1] + (jj + 0.5) * spacing[1] - points[j, 1]) / ly
                 for k in range(k0, k1 + 1):
                     if not active[i, jj, k]:
                         continue
-                    dz = origin[2] + (k + 0.5) * spacing[2] - points[j, 2]
+                    dz = (origin[2] + (k + 0.5) * spacing[2] - points[j, 2]) / lz
                     d2 = dx * dx + dy * dy + dz * dz
-                    if d2 > r * r:
+                    if d2 > 1.0:
                         continue
-                    w = scale * np.exp(-4.5 * d2 / (r * r))
+                    w = scale * np.exp(-4.5 * d2)
                     for c in range(3):
                         out[i, jj, k, c] += w * forces[j, c]
 
@@ -264,7 +273,7 @@ def grid_sample(
     Args:
         points: (n, 3) sample points (m).
         radius: (n,) or scalar kernel length ``l`` (m): cells within ``l`` count, with
-            weights ``exp(-9/2 r^2 / l^2)``.
+            weights ``exp(-9/2 r^2 / l^2)`` (per axis at least the cell size, see above).
         origin, spacing: the grid's lowest corner and cell size (m), 3 values each.
         active: (nx, ny, nz) cells that take part (fill > 1/2).
         values: (nx, ny, nz, c) cell-centred values (any unit).

@@ -22,16 +22,19 @@ Analytic fields (``x0, y0`` the centre, rates in 1/s):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from smcsim.bundles.drag import grid_sample
+from smcsim.geometry.mold import Mold
 
 __all__ = [
     "Flow",
     "GridVelocitySequence",
+    "MoldWalls",
     "PlanarElongation",
     "SimpleShear",
     "SqueezeFlow",
@@ -311,3 +314,33 @@ class GridVelocitySequence(Flow):
         low = (1.0 - share) * self.lower[k0] + share * self.lower[k1]
         high = (1.0 - share) * self.upper[k0] + share * self.upper[k1]
         return np.full(shape, low), np.full(shape, high)
+
+
+@dataclass(frozen=True, eq=False)
+class MoldWalls(Flow):
+    """A flow bounded by the height fields of a :class:`~smcsim.geometry.mold.Mold`: the
+    lower surface ``z_l(x, y)`` and the upper one ``z_u(x, y) - stroke(t)`` (m). Velocity
+    and viscosity come from ``flow``. [smcsim choice] The walls act along z only (nodes
+    are projected between the surfaces at their own ``(x, y)``, heights clamped outside
+    the raster); the outline's side walls are not enforced."""
+
+    flow: Flow
+    mold: Mold
+    stroke: Callable[[float], float]
+
+    @property
+    def viscosity(self) -> float:  # type: ignore[override]
+        return self.flow.viscosity
+
+    def sample(self, points, radius, time):
+        return self.flow.sample(points, radius, time)
+
+    def velocity(self, points, time):
+        return self.flow.velocity(points, time)
+
+    def velocity_gradient(self, time):
+        return self.flow.velocity_gradient(time)
+
+    def walls(self, x, y, time):
+        stroke = float(self.stroke(time))
+        return self.mold.lower_at(x, y), self.mold.upper_at(x, y, stroke)

@@ -481,7 +481,9 @@ class BundleFlowConfig(_Frozen):
     """The driving flow: ``kind`` (simple_shear, planar_elongation, uniaxial_elongation,
     squeeze, grid), ``rate`` (1/s, shear or elongation), paste ``viscosity`` (Pa s),
     ``center`` (m); squeeze: ``initial_gap`` (m), ``speed`` (m/s), ``mode`` (planar,
-    radial), ``slip``; grid: ``path`` to a flow run's ``fields.pvd``."""
+    radial), ``slip``; grid: ``path`` to a flow run's ``fields.pvd`` and optionally the
+    ``flow_case`` (file or built-in name) that run solved: its mold then bounds the
+    bundles, its upper half moving with the run's ``history.csv`` gap."""
 
     kind: Literal["simple_shear", "planar_elongation", "uniaxial_elongation", "squeeze", "grid"] = (
         "simple_shear"
@@ -494,11 +496,14 @@ class BundleFlowConfig(_Frozen):
     mode: Literal["planar", "radial"] = "planar"
     slip: bool = True
     path: str | None = None
+    flow_case: str | None = None
 
     @model_validator(mode="after")
     def _grid_has_path(self) -> BundleFlowConfig:
         if self.kind == "grid" and not self.path:
             raise ValueError("flow.kind = 'grid' needs flow.path (a fields.pvd file)")
+        if self.flow_case is not None and self.kind != "grid":
+            raise ValueError("flow.flow_case bounds a grid flow; it needs flow.kind = 'grid'")
         return self
 
 

@@ -20,6 +20,7 @@ thickness / largest fluid speed, time to the next output)``. It writes
 
 from __future__ import annotations
 
+import csv
 import time as clock
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,6 +37,7 @@ from smcsim.bundles.data import Bundles, concatenate, straight_bundle
 from smcsim.bundles.flows import (
     Flow,
     GridVelocitySequence,
+    MoldWalls,
     PlanarElongation,
     SimpleShear,
     SqueezeFlow,
@@ -162,10 +164,36 @@ def _flow(case: BundleCase, base: Path | None) -> Flow:
         viscosity = f.viscosity
     else:
         viscosity = np.where(active, viscosity, f.viscosity)
-    return GridVelocitySequence(
+    sequence = GridVelocitySequence(
         origin=series.origin, spacing=series.spacing, times=series.times,
         velocity=fields["velocity_m_s"], active=active, viscosity=viscosity,
     )  # fmt: skip
+    if f.flow_case is None:
+        return sequence
+    return _mold_walls(sequence, f.flow_case, path, base)
+
+
+def _mold_walls(sequence: GridVelocitySequence, flow_case: str, pvd: Path, base) -> MoldWalls:
+    """The mold of the flow case whose run wrote ``pvd``, its stroke from the run's
+    ``history.csv`` (``stroke = initial gap - gap_m``, linear in time)."""
+    from smcsim.io.schema import CavityFlowCase, load_case
+    from smcsim.simulation.flow import build_flow_model
+
+    source = Path(flow_case)
+    if not source.is_absolute() and base is not None and (base / source).is_file():
+        source = base / source
+    case = load_case(str(source))
+    if not isinstance(case, CavityFlowCase):
+        raise BundleRunError(f"flow.flow_case {flow_case!r} is a {case.solver!r} case, not flow")
+    model = build_flow_model(case)
+    history = pvd.parent / "history.csv"
+    if not history.is_file():
+        raise BundleRunError(f"{history} (the flow run's gap over time) does not exist")
+    with history.open(newline="") as file:
+        rows = list(csv.DictReader(file))
+    times = np.array([float(row["time_s"]) for row in rows])
+    strokes = model.initial_gap - np.array([float(row["gap_m"]) for row in rows])
+    return MoldWalls(sequence, model.mold, lambda t: float(np.interp(t, times, strokes)))
 
 
 def _contact_law(case: BundleCase) -> ContactLaw | None:
