@@ -196,10 +196,11 @@ def test_cli_bundles_runs_a_case_file(tmp_path):
 
 def test_bundles_ride_a_3d_flow_run_inside_its_mold(tmp_path):
     """One-way coupling to the 3D solver's output: linear_compression_3d run to a 4 mm gap
-    (plug flow, x(t) = x0 h0 / h(t)), then bundles driven by its fields.pvd inside the
-    case's mold. A bundle at x0 = 30 mm ends at 30 x 5 / 4 = 37.5 mm (within 3 %: the
-    frames are 0.1 s apart and the Gaussian average smooths the front), its nodes stay
-    between the plates, and a bundle at 45 degrees turns towards x."""
+    (plug flow, x(t) = x0 h0 / h(t), z(t) = z0 h / h0), then bundles driven by its
+    fields.pvd inside the case's mold: a bundle at x0 = 30 mm ends at x0 h0 / h within 1 %
+    (measured 0.1 %), nodes stay between the plates, and a bundle at 45 degrees turns
+    affinely to atan(h / h0) (measured 38.81 against 38.78 degrees) while sinking to
+    z0 h / h0."""
     from smcsim.simulation.flow import run_flow_case
 
     flow_case = load_case(
@@ -220,11 +221,14 @@ def test_bundles_ride_a_3d_flow_run_inside_its_mold(tmp_path):
     mesh = read_vtp(tmp_path / "bundles" / "bundles" / "bundles_00001.vtp")
     nodes = mesh.points
     first = nodes[:5]
-    assert first[:, 0].mean() == pytest.approx(0.03 * 0.005 / (0.005 - 1.667e-3 * 0.59), rel=0.03)
     gap = 0.005 - 1.667e-3 * 0.59
+    stretch = 0.005 / gap
+    assert first[:, 0].mean() == pytest.approx(0.03 * stretch, rel=0.01)
     half = 0.5 * 0.2e-3
     assert nodes[:, 2].min() >= half - 1e-12 and nodes[:, 2].max() <= gap - half + 1e-12
     second = nodes[5:]
     e = second[-1] - second[0]
-    assert abs(np.degrees(np.arctan2(e[1], e[0]))) < 40.0
+    affine = np.degrees(np.arctan(1.0 / stretch))  # x stretched, y unchanged in the channel
+    assert np.degrees(np.arctan2(e[1], e[0])) == pytest.approx(affine, abs=0.5)
+    assert second[:, 2].mean() == pytest.approx(0.004 / stretch, rel=0.01)
     assert result.summary["bundle_count"] == 2
