@@ -2,7 +2,9 @@
 
 1. Contact search and contact forces for 1e5 and 1e6 random segments (10 % fibers), with
    scipy's ``cKDTree`` (build + ``query_pairs``) as the reference side by side
-   (``bench/_bundle_contacts.py``; goal: 1e6 segments' search + forces within 1.5 s).
+   (``bench/_bundle_contacts.py``; goal: 1e6 segments' search + forces within 1.5 s): the
+   midpoint candidate list and the segment-distance Verlet list the stepper uses, each for
+   a step that rebuilds the list and one that reuses it.
 2. One full overdamped step of about 1e5 segments (generated 25 mm bundles in 2.5 mm
    elements, 10 % fibers, squeeze flow): fluid sample, drag matrices, neighbour list,
    contact forces, implicit chain solve, walls. Median of ``repeats`` steps after warm-up
@@ -109,6 +111,16 @@ def main(argv=None) -> dict:
         "contact search + forces vs cKDTree (median s)", columns,
         [[f"{row[c]:.3g}" if isinstance(row[c], float) else str(row[c]) for c in columns]
          for row in contacts],
+    )  # fmt: skip
+    segment_columns = ["segments", "segment_pairs", "segment_build_s", "segment_reuse_s",
+                       "segment_forces_s", "search_plus_forces_build_s",
+                       "search_plus_forces_reuse_s", "segment_goal_met",
+                       "segment_reuse_goal_met"]  # fmt: skip
+    render(
+        "segment-distance Verlet list + forces (the stepper's path; median s)",
+        segment_columns,
+        [[f"{row[c]:.3g}" if isinstance(row[c], float) else str(row[c])
+          for c in segment_columns] for row in contacts],
     )  # fmt: skip
     step_columns = ["segments", "contact_pairs", "step_s", "step_without_contacts_s", "ratio",
                     "goal_met"]  # fmt: skip

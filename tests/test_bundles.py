@@ -7,7 +7,7 @@ import pytest
 
 from smcsim.bundles import Bundles
 from smcsim.bundles.chains import enforce_lengths, solve_chains
-from smcsim.bundles.data import concatenate, straight_bundle
+from smcsim.bundles.data import concatenate, reordered, spatial_order, straight_bundle
 from smcsim.bundles.drag import (
     drag_coefficients,
     grid_sample,
@@ -431,3 +431,21 @@ def test_random_stack_contacts_match_the_excluded_volume_estimate(fraction):
     )
     assert inner.sum() > 1000
     assert measured == pytest.approx(float(estimate), rel=0.06)
+
+
+def test_reordered_bundles_keep_their_geometry_and_spatial_order_sorts_cells():
+    spec = BundleSpec(length=0.01, elements=4, volume_fraction=0.01, area=AREA_02)
+    bundles, _ = generate_bundles([_stack()], spec, seed=2)
+    order = np.random.default_rng(0).permutation(bundles.bundle_count)
+    shuffled = reordered(bundles, order)
+    np.testing.assert_allclose(shuffled.bundle_lengths(), bundles.bundle_lengths()[order])
+    assert shuffled.volume() == pytest.approx(bundles.volume(), rel=1e-12)
+    first = shuffled.nodes[shuffled.offsets[1] : shuffled.offsets[2]]
+    original = bundles.nodes[bundles.offsets[order[1]] : bundles.offsets[order[1] + 1]]
+    np.testing.assert_array_equal(first, original)
+    with pytest.raises(ValueError, match="permutation"):
+        reordered(bundles, order[:-1])
+    points = np.random.default_rng(1).random((500, 3))
+    cells = np.floor((points[spatial_order(points, 0.25)] - points.min(axis=0)) / 0.25)
+    keys = (cells[:, 0] * 10 + cells[:, 1]) * 10 + cells[:, 2]
+    assert np.all(np.diff(keys) >= 0)

@@ -47,8 +47,9 @@ on segment 2), so the node forces sum to zero. All lengths in m, velocities in m
 in N.
 
 Kernels (numba): per-segment tables with one 64-byte row per segment (geometry, motion);
-the gaps of all pairs in parallel over chunks of pairs, each chunk listing its pairs that
-exert a force; their forces in parallel; a serial scatter onto the nodes (race free and
+the gaps and closest points of all pairs in parallel over chunks of pairs, each chunk
+listing its pairs that exert a force; the pairs acting on each segment; their forces in
+parallel, from the stored closest points; a serial scatter onto the nodes (race free and
 the same for any thread count). The closest-point selection is branch free, as the
 clamping cases of neighbouring segments are unpredictable.
 """
@@ -286,7 +287,7 @@ def _lubricated(g, table, i, j, lubrication, interaction_range):
 
 
 @njit(cache=True)
-def _gaps_chunk(table, pairs, gap, acting, first, stop, lubrication, interaction_range):
+def _gaps_chunk(table, pairs, gap, st, acting, first, stop, lubrication, interaction_range):
     """Gaps of the pairs ``first .. stop - 1`` into ``gap``; the pairs among them that
     exert a force go to ``acting[first:]`` (as offsets from ``first``). Returns the numbers
     of pairs that exert a force, of touching pairs and of invalid pairs (indices out of
@@ -302,7 +303,9 @@ def _gaps_chunk(table, pairs, gap, acting, first, stop, lubrication, interaction
             n_invalid += 1
             gap[p] = np.nan
             continue
-        _, _, w, owned, _, _ = _pair_geometry(table, i, j)
+        s, t, w, owned, _, _ = _pair_geometry(table, i, j)
+        st[p, 0] = s
+        st[p, 1] = t
         g = math.sqrt(_dot(w, w)) - abs(table[i, 7]) - abs(table[j, 7])
         g = g if owned else np.nan
         gap[p] = g
@@ -321,6 +324,7 @@ def _gaps(table, pairs, lubrication, interaction_range):
     count = pairs.shape[0]
     chunks = (count + _CHUNK - 1) // _CHUNK
     gap = np.empty(count)
+    st = np.empty((count, 2))
     acting = np.empty(count, dtype=np.int32)
     active = np.zeros(chunks, dtype=np.int64)
     touching = np.zeros(chunks, dtype=np.int64)
@@ -329,12 +333,12 @@ def _gaps(table, pairs, lubrication, interaction_range):
         first = chunk * _CHUNK
         stop = min(count, first + _CHUNK)
         n_active, n_touching, n_invalid = _gaps_chunk(
-            table, pairs, gap, acting, first, stop, lubrication, interaction_range
+            table, pairs, gap, st, acting, first, stop, lubrication, interaction_range
         )
         active[chunk] = n_active
         touching[chunk] = n_touching
         invalid[chunk] = n_invalid
-    return gap, acting, active, touching, invalid
+    return gap, st, acting, active, touching, invalid
 
 
 @njit(cache=True, inline="always")
@@ -388,10 +392,15 @@ def _acting_counts(pairs, gap, acting, chunk_start, segments):
 
 
 @njit(cache=True, inline="always")
-def _pair_force(table, motion, viscosity, counts, i, j, g, law, dt):
+def _pair_force(table, motion, viscosity, counts, st, p, i, j, g, law, dt):
     """``(s, t, f)``: closest-point parameters and the force (3-tuple, N) on segment i."""
     stiffness, friction, lubrication, gap_star0, interaction_range, velocity_scale = law
-    s, t, w, _, d1, d2 = _pair_geometry(table, i, j)
+    s, t = st[p, 0], st[p, 1]  # closest points found by the gap pass
+    p1 = (table[i, 0], table[i, 1], table[i, 2])
+    d1 = (table[i, 3], table[i, 4], table[i, 5])
+    p2 = (table[j, 0], table[j, 1], table[j, 2])
+    d2 = (table[j, 3], table[j, 4], table[j, 5])
+    w = _minus(_at(p1, d1, s), _at(p2, d2, t))
     n = _normal(w, d1, d2)
     dv = _minus(_velocity(motion, i, s), _velocity(motion, j, t))
     dvn = _dot(dv, n)
@@ -426,65 +435,58 @@ def _pair_force(table, motion, viscosity, counts, i, j, g, law, dt):
 
 @njit(cache=True)
 def _forces_chunk(
-    table, motion, start, viscosity, counts, pairs, gap, acting, law, dt, first, acting_count,
-    o, ids, values,
+    table, motion, viscosity, counts, pairs, gap, st, acting, law, dt, first, acting_count,
+    pair_force,
 ):  # fmt: skip
-    """Records of the ``acting_count`` pairs ``first + acting[first:]`` that exert a force,
-    written from row ``o`` on: ``ids`` (i, j, first node of i, first node of j), ``values``
-    (s, t, force on segment i (3), 1 if touching else 0). Serial, so the helpers inline."""
+    """Forces on segment i (N, 3-vectors into ``pair_force[p]``) of the ``acting_count``
+    pairs ``p = first + acting[first:]`` that exert one. Serial, so the helpers inline."""
     for q in range(first, first + acting_count):
         p = first + acting[q]
         i, j = pairs[p, 0], pairs[p, 1]
-        g = gap[p]
-        s, t, f = _pair_force(table, motion, viscosity, counts, i, j, g, law, dt)
-        ids[o, 0] = i
-        ids[o, 1] = j
-        ids[o, 2] = start[i]
-        ids[o, 3] = start[j]
-        values[o, 0] = s
-        values[o, 1] = t
-        values[o, 2] = f[0]
-        values[o, 3] = f[1]
-        values[o, 4] = f[2]
-        values[o, 5] = 1.0 if g <= 0.0 else 0.0
-        o += 1
+        _, _, f = _pair_force(table, motion, viscosity, counts, st, p, i, j, gap[p], law, dt)
+        pair_force[p, 0] = f[0]
+        pair_force[p, 1] = f[1]
+        pair_force[p, 2] = f[2]
 
 
 @njit(parallel=True, cache=True)
-def _active_forces(
-    table, motion, start, viscosity, counts, pairs, gap, acting, chunk_start, law, dt
-):
-    """:func:`_forces_chunk` over all chunks; chunk ``c`` writes from ``chunk_start[c]`` on."""
-    total = chunk_start[-1]
-    ids = np.empty((total, 4), dtype=np.int64)
-    values = np.empty((total, 6))
+def _active_forces(table, motion, viscosity, counts, pairs, gap, st, acting, chunk_start, law, dt):
+    """(P, 3) force on the first segment of every pair (zero for pairs without force),
+    :func:`_forces_chunk` in parallel over the chunks of :func:`_gaps`."""
+    pair_force = np.zeros((pairs.shape[0], 3))
     for chunk in prange(chunk_start.shape[0] - 1):
         first = chunk * _CHUNK
         _forces_chunk(
-            table, motion, start, viscosity, counts, pairs, gap, acting, law, dt, first,
-            chunk_start[chunk + 1] - chunk_start[chunk], chunk_start[chunk], ids, values,
+            table, motion, viscosity, counts, pairs, gap, st, acting, law, dt, first,
+            chunk_start[chunk + 1] - chunk_start[chunk], pair_force,
         )  # fmt: skip
-    return ids, values
+    return pair_force
 
 
 @njit(cache=True)
-def _scatter(node_count, segments, ids, values):
-    """Node forces (N, 3) and touching partners per segment (S,) from the records of
-    :func:`_active_forces`; serial, so race free and independent of the thread count."""
+def _scatter(node_count, segments, start, pairs, gap, st, pair_force):
+    """Node forces (N, 3) and touching partners per segment (S,) from the pair forces,
+    split with the closest-point parameters; serial, so race free and independent of the
+    thread count."""
     out = np.zeros((node_count, 3))
     contacts = np.zeros(segments, dtype=np.int32)
-    for o in range(ids.shape[0]):
-        a, b = ids[o, 2], ids[o, 3]
-        s, t = values[o, 0], values[o, 1]
+    for p in range(pairs.shape[0]):
+        touching = gap[p] <= 0.0  # False for NaN gaps
+        idle = (pair_force[p, 0] == 0.0) & (pair_force[p, 1] == 0.0) & (pair_force[p, 2] == 0.0)
+        if idle and not touching:
+            continue
+        i, j = pairs[p, 0], pairs[p, 1]
+        a, b = start[i], start[j]
+        s, t = st[p, 0], st[p, 1]
         for k in range(3):
-            f = values[o, 2 + k]
+            f = pair_force[p, k]
             out[a, k] += (1.0 - s) * f
             out[a + 1, k] += s * f
             out[b, k] -= (1.0 - t) * f
             out[b + 1, k] -= t * f
-        touching = np.int32(values[o, 5])
-        contacts[ids[o, 0]] += touching
-        contacts[ids[o, 1]] += touching
+        if touching:
+            contacts[i] += 1
+            contacts[j] += 1
     return out, contacts
 
 
@@ -620,7 +622,7 @@ def contact_forces(
         table, motion = _segment_tables(
             nodes, velocities, start, bundle, width, thickness, mobility
         )
-        gap, acting, active, touching, invalid = _gaps(
+        gap, st, acting, active, touching, invalid = _gaps(
             table, pairs, law.lubrication, law.interaction_range
         )
         if invalid.sum():
@@ -633,20 +635,11 @@ def contact_forces(
         chunk_start = np.zeros(len(active) + 1, dtype=np.int64)
         np.cumsum(active, out=chunk_start[1:])
         counts = _acting_counts(pairs, gap, acting, chunk_start, segments)
-        ids, values = _active_forces(
-            table,
-            motion,
-            start,
-            viscosity,
-            counts,
-            pairs,
-            gap,
-            acting,
-            chunk_start,
-            parameters,
-            float(dt),
-        )
-    forces, contacts = _scatter(len(nodes), segments, ids, values)
+        pair_force = _active_forces(
+            table, motion, viscosity, counts, pairs, gap, st, acting, chunk_start,
+            parameters, float(dt),
+        )  # fmt: skip
+    forces, contacts = _scatter(len(nodes), segments, start, pairs, gap, st, pair_force)
     return ContactResult(
         forces=forces,
         pair_count=int(chunk_start[-1]),

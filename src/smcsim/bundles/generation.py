@@ -20,7 +20,10 @@ the contact law resolves them in the first steps.
 The mean length of the kept bundles and the mean kept length per placement (discarded
 placements count as zero, the thesis's eq. 5.47 average, 7/12 L for its 50 mm stack and
 25 mm bundles; continuous clipping of planar isotropic bundles gives 0.585 L there) are
-reported. Lengths in m, areas in m^2, moduli in Pa.
+reported. [smcsim choice] The bundles are numbered in the spatial order of their
+centroids (grid cells of one element length, :func:`~smcsim.bundles.data.spatial_order`),
+so that bundles close in space are close in memory. Lengths in m, areas in m^2, moduli
+in Pa.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smcsim.bundles.data import Bundles
+from smcsim.bundles.data import Bundles, reordered, spatial_order
 from smcsim.geometry.charges import Stack
 from smcsim.orientation.sampling import initial_state, sample_directions
 
@@ -263,6 +266,10 @@ def generate_bundles(
         area=properties[:, 2],
         youngs_modulus=properties[:, 3],
     )
+    element = min(spec.length / spec.elements for spec in spec_list)
+    centroids = np.add.reduceat(bundles.nodes, bundles.offsets[:-1], axis=0)
+    centroids /= np.diff(bundles.offsets)[:, None]
+    bundles = reordered(bundles, spatial_order(centroids, element))
     lengths = bundles.bundle_lengths()
     report = GenerationReport(
         bundle_count=bundles.bundle_count,

@@ -6,9 +6,10 @@ Per step, at the positions ``x`` and time ``t``:
    (analytic, or the Gaussian average of grid cells, 5.16, 5.17);
 2. segment directions and lengths give the node drag matrices ``D_n`` (5.18, lumped to
    the nodes, :mod:`smcsim.bundles.drag`);
-3. contact candidates come from the cell list (rebuilt only when midpoints moved more
-   than half the skin) and the contact forces (5.23 - 5.41) from the positions and the
-   node velocities of the previous step (:mod:`smcsim.bundles.contacts`);
+3. contact candidates (pairs whose axis segments are within the contact and lubrication
+   reach) come from the cell list's Verlet list of segment pairs (rebuilt only when a
+   segment end moved more than half the skin), the contact forces (5.23 - 5.41) from the
+   positions and the node velocities of the previous step (:mod:`smcsim.bundles.contacts`);
 4. each chain's force balance with the implicit truss gives the node velocities ``v_n``
    (:mod:`smcsim.bundles.chains`), ``x_new = x + dt v``;
 5. nodes are kept inside the mold: the node centre lies at least half the bundle
@@ -70,7 +71,10 @@ class BundleStepper:
             :class:`~smcsim.bundles.drag.ResistanceLaw`.
         contact_law: bundle-bundle interaction, or ``None`` to switch it off.
         inextensible: restore rest lengths after each step (to 1e-9).
-        skin: cell-list skin as a multiple of the longest rest length (>= 0).
+        skin: Verlet skin of the contact candidates as a multiple of the largest bundle
+            thickness (>= 0): pairs within ``reach + skin`` are stored and the list is
+            rebuilt once a segment end moved more than ``skin / 2``; a step moves a node
+            at most ``courant`` thicknesses, so the default 2 rebuilds every few steps.
     """
 
     def __init__(
@@ -81,7 +85,7 @@ class BundleStepper:
         resistance: str | ResistanceLaw = "tirado",
         contact_law: ContactLaw | None = None,
         inextensible: bool = False,
-        skin: float = 0.2,
+        skin: float = 2.0,
     ) -> None:
         if not skin >= 0.0:
             raise ValueError(f"skin = {skin!r} is outside the allowed range [0, inf)")
@@ -102,10 +106,12 @@ class BundleStepper:
         self.neighbours = None
         if contact_law is not None and bundles.segment_count > 1:
             longest = float(bundles.rest_length.max())
-            reach = float(self.segment_thickness.max()) * (1.0 + contact_law.interaction_range)
+            thickest = float(self.segment_thickness.max())
+            # touching at an axis distance <= d_b, lubricated below d_b + h_s
+            self.reach = thickest * (1.0 + contact_law.interaction_range)
             self.neighbours = SegmentNeighbours(
-                cutoff=longest * 1.05 + float(self.segment_width.max()) + reach,
-                skin=skin * longest,
+                cutoff=longest * 1.05 + float(self.segment_width.max()) + self.reach,
+                skin=skin * thickest,
             )
 
     def _kernel_length(self) -> NDArray[np.float64]:
@@ -175,8 +181,9 @@ class BundleStepper:
         if self.neighbours is not None:
             start = self.segment_start
             segment_viscosity = 0.5 * (viscosity[start] + viscosity[start + 1])
-            midpoints = 0.5 * (nodes[start] + nodes[start + 1])
-            candidates = self.neighbours.pairs(midpoints, self.segment_bundle)
+            candidates = self.neighbours.segment_pairs(
+                nodes[start], nodes[start + 1], self.segment_bundle, self.reach
+            )
             result = contact_forces(
                 nodes,
                 state.velocities,
