@@ -39,6 +39,7 @@ bench: $(VENV)/.installed-test
 	$(BIN)/python bench/orientation.py --out bench/results
 	$(BIN)/python bench/rheometer.py --out bench/results
 	$(BIN)/python bench/flow.py --out bench/results
+	$(BIN)/python bench/bundles.py --out bench/results
 
 clean:
 	rm -rf $(VENV) results build src/*.egg-info .pytest_cache

@@ -307,7 +307,8 @@ def _write_mapped(model, state, out: Path, index: int, plots: bool):
     )  # fmt: skip
     if plots:
         length = mapped.fiber_length.reshape(shape)
-        total = np.maximum(length.sum(axis=2), 1e-300)
+        column = length.sum(axis=2)
+        total = np.where(column > 0.0, column, np.nan)  # columns without fiber stay blank
         maps = {
             "A_xx": (orientation[..., 0, 0] * length).sum(axis=2) / total,
             "A_yy": (orientation[..., 1, 1] * length).sum(axis=2) / total,
