@@ -369,6 +369,45 @@ def _binary_data_array(parent: ET.Element, values: np.ndarray, name: str | None)
     element.text = base64.b64encode(header + payload).decode("ascii")
 
 
+def _write_lines_vtp(
+    path: str | Path,
+    points: np.ndarray,
+    connectivity: np.ndarray,
+    offsets: np.ndarray,
+    point_fields: Mapping[str, np.ndarray],
+    line_fields: Mapping[str, np.ndarray],
+) -> Path:
+    """Write a PolyData file of line cells (``offsets`` end each cell's ``connectivity``)
+    with checked point and cell fields, atomically."""
+    root = ET.Element(
+        "VTKFile", type="PolyData", version="1.0", byte_order=_BYTE_ORDER, header_type="UInt64"
+    )
+    piece = ET.SubElement(
+        ET.SubElement(root, "PolyData"),
+        "Piece",
+        NumberOfPoints=str(len(points)),
+        NumberOfVerts="0",
+        NumberOfLines=str(len(offsets)),
+        NumberOfStrips="0",
+        NumberOfPolys="0",
+    )
+    if point_fields:
+        point_element = ET.SubElement(piece, "PointData")
+        for name, values in point_fields.items():
+            _binary_data_array(point_element, values, name)
+    if line_fields:
+        cell_element = ET.SubElement(piece, "CellData")
+        for name, values in line_fields.items():
+            _binary_data_array(cell_element, values, name)
+    _binary_data_array(ET.SubElement(piece, "Points"), points, None)
+    line_element = ET.SubElement(piece, "Lines")
+    _binary_data_array(line_element, connectivity, "connectivity")
+    _binary_data_array(line_element, offsets, "offsets")
+    ET.indent(root)
+    text = '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+    return atomic_write_text(path, text)
+
+
 def write_polylines_vtp(
     path: str | Path,
     points_list: Sequence[np.ndarray],
@@ -426,37 +465,7 @@ def write_polylines_vtp(
         for name, values in (cell_data or {}).items()
     }
 
-    root = ET.Element(
-        "VTKFile",
-        type="PolyData",
-        version="1.0",
-        byte_order=_BYTE_ORDER,
-        header_type="UInt64",
-    )
-    piece = ET.SubElement(
-        ET.SubElement(root, "PolyData"),
-        "Piece",
-        NumberOfPoints=str(point_count),
-        NumberOfVerts="0",
-        NumberOfLines=str(line_count),
-        NumberOfStrips="0",
-        NumberOfPolys="0",
-    )
-    if point_fields:
-        point_element = ET.SubElement(piece, "PointData")
-        for name, values in point_fields.items():
-            _binary_data_array(point_element, values, name)
-    if line_fields:
-        cell_element = ET.SubElement(piece, "CellData")
-        for name, values in line_fields.items():
-            _binary_data_array(cell_element, values, name)
-    _binary_data_array(ET.SubElement(piece, "Points"), all_points, None)
-    line_element = ET.SubElement(piece, "Lines")
-    _binary_data_array(line_element, connectivity, "connectivity")
-    _binary_data_array(line_element, offsets, "offsets")
-    ET.indent(root)
-    text = '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
-    return atomic_write_text(path, text)
+    return _write_lines_vtp(path, all_points, connectivity, offsets, point_fields, line_fields)
 
 
 def write_segments_vtp(
@@ -501,34 +510,8 @@ def write_segments_vtp(
         name: _components(f"cell_data[{name!r}]", values, len(segments))
         for name, values in (cell_data or {}).items()
     }
-    root = ET.Element(
-        "VTKFile", type="PolyData", version="1.0", byte_order=_BYTE_ORDER, header_type="UInt64"
-    )
-    piece = ET.SubElement(
-        ET.SubElement(root, "PolyData"),
-        "Piece",
-        NumberOfPoints=str(len(points)),
-        NumberOfVerts="0",
-        NumberOfLines=str(len(segments)),
-        NumberOfStrips="0",
-        NumberOfPolys="0",
-    )
-    if point_fields:
-        point_element = ET.SubElement(piece, "PointData")
-        for name, values in point_fields.items():
-            _binary_data_array(point_element, values, name)
-    if line_fields:
-        cell_element = ET.SubElement(piece, "CellData")
-        for name, values in line_fields.items():
-            _binary_data_array(cell_element, values, name)
-    _binary_data_array(ET.SubElement(piece, "Points"), points, None)
-    line_element = ET.SubElement(piece, "Lines")
-    _binary_data_array(line_element, segments.reshape(-1), "connectivity")
     offsets = np.arange(2, 2 * len(segments) + 1, 2, dtype=np.int64)
-    _binary_data_array(line_element, offsets, "offsets")
-    ET.indent(root)
-    text = '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
-    return atomic_write_text(path, text)
+    return _write_lines_vtp(path, points, segments.reshape(-1), offsets, point_fields, line_fields)
 
 
 @dataclass(frozen=True)
