@@ -232,3 +232,19 @@ def test_bundles_ride_a_3d_flow_run_inside_its_mold(tmp_path):
     assert np.degrees(np.arctan2(e[1], e[0])) == pytest.approx(affine, abs=0.5)
     assert second[:, 2].mean() == pytest.approx(0.004 / stretch, rel=0.01)
     assert result.summary["bundle_count"] == 2
+
+
+def test_random_stack_case_reports_contacts_against_the_estimate(tmp_path):
+    """The built-in case: three planar isotropic stacks of single 2.5 mm segments at 1, 10
+    and 25 % fibers; the inner segments' touching partners against the excluded-volume
+    estimate in summary.json (measured 0.260 / 0.287, 2.870 / 2.869, 7.184 / 7.172; the 1 %
+    stack has about 180 contact pairs, so its standard error is 7 %)."""
+    result = run_bundle_case(load_case("random_stack"), tmp_path)
+    statistics = result.summary["contact_statistics"]
+    assert [item["volume_fraction"] for item in statistics] == [0.01, 0.10, 0.25]
+    tolerance = {0.01: 0.25, 0.10: 0.06, 0.25: 0.06}
+    for item in statistics:
+        measured, estimate = item["contacts_per_segment_inner"], item["estimate_excluded_volume"]
+        assert measured == pytest.approx(estimate, rel=tolerance[item["volume_fraction"]])
+        assert item["phi1"] == pytest.approx(2 / np.pi, abs=0.01)
+    assert (tmp_path / "mapped.pvd").is_file()

@@ -58,6 +58,7 @@ from smcsim.io.plots import plot_bundle_history, plot_bundles_top_view, plot_top
 from smcsim.io.schema import BundleCase
 from smcsim.io.writers import write_csv, write_json
 from smcsim.orientation import cox_aspect_ratio, evolve, shape_factor, zhang_aspect_ratio
+from smcsim.orientation.contacts import orientation_functions, spherocylinder_excluded_volume
 
 __all__ = [
     "HISTORY_COLUMNS",
@@ -338,6 +339,47 @@ def _history_row(model, state, steps, dt, report, initial_lengths) -> list:
     ]  # fmt: skip
 
 
+def _contact_statistics(model: BundleModel, nodes: np.ndarray, contacts) -> list[dict]:
+    """Per ``[[stack]]`` box: touching partners per segment at the start (all segments with
+    their midpoint in the box, and the inner ones, at least l + d_b from the side faces and
+    l |p_z|max + d_b from the top and bottom, whose neighbourhood lies in the stack) against
+    the excluded-volume estimate (physics.md section 1, Toll 1993): number density
+    ``n = f / (A_b l)`` times the spherocylinder excluded volume with the contact distance
+    d_b and the stack's Phi1."""
+    bundles = model.bundles
+    start = bundles.segment_start
+    middle = 0.5 * (nodes[start] + nodes[start + 1])
+    vectors = nodes[start + 1] - nodes[start]
+    lengths = np.linalg.norm(vectors, axis=1)
+    thickness = bundles.thickness[bundles.segment_bundle]
+    area = bundles.area[bundles.segment_bundle]
+    statistics = []
+    for config in model.case.stack:
+        low = np.asarray(config.origin, dtype=float)
+        high = low + np.asarray(config.size, dtype=float)
+        inside = np.all((middle >= low) & (middle <= high), axis=1)
+        if not np.any(inside):
+            continue
+        l = float(lengths[inside].mean())
+        d = float(thickness[inside].mean())
+        tilt = float(np.max(np.abs(vectors[inside, 2]) / lengths[inside]))
+        margin = np.array([l + d, l + d, l * tilt + d])
+        inner = inside & np.all((middle > low + margin) & (middle < high - margin), axis=1)
+        phi1 = orientation_functions(vectors[inside] / lengths[inside, None], seed=0)[0]
+        density = config.volume_fraction / float(area[inside].mean() * l)
+        estimate = density * float(spherocylinder_excluded_volume(l, d, phi1))
+        statistics.append({
+            "volume_fraction": config.volume_fraction,
+            "segments": int(inside.sum()),
+            "inner_segments": int(inner.sum()),
+            "contacts_per_segment": float(contacts[inside].mean()),
+            "contacts_per_segment_inner": float(contacts[inner].mean()) if inner.any() else None,
+            "estimate_excluded_volume": estimate,
+            "phi1": float(phi1),
+        })  # fmt: skip
+    return statistics
+
+
 def _checkpoint(out: Path, state: BundleState, step: int, index: int, rows, case) -> None:
     folder = out / "checkpoints"
     save_checkpoint(
@@ -389,7 +431,7 @@ def run_bundle_case(
         state, steps, index, rows = initial, 0, 0, []
         pvd = PvdCollection(pvd_path)
         mapped_pvd = PvdCollection(mapped_path) if case.mapping.spacing is not None else None
-    report, dt, last_separation = None, 0.0, None
+    report, dt, last_separation, statistics = None, 0.0, None, None
 
     def output(final: bool) -> None:
         nonlocal index, last_separation
@@ -411,8 +453,11 @@ def run_bundle_case(
             max(next_output - state.time, 1e-12 * run.output_interval),
             run.end_time - state.time,
         )
+        start_nodes = state.nodes
         state, report = stepper.step(state, dt)
         steps += 1
+        if steps == 1 and report.contacts_per_segment is not None and case.stack:
+            statistics = _contact_statistics(model, start_nodes, report.contacts_per_segment)
         if progress is not None:
             progress({"time": state.time, "end_time": run.end_time,
                       "contact_pairs": report.contact_pairs})  # fmt: skip
@@ -452,6 +497,7 @@ def run_bundle_case(
         "max_length_drift": float(np.max(np.abs(history[:, 13]))),
         "mean_contacts_per_segment": float(np.mean(history[1:, 5])) if len(history) > 1 else 0.0,
         "max_contact_pairs": int(np.max(history[:, 3])),
+        "contact_statistics": statistics,
         "neighbour_rebuilds": None if stepper.neighbours is None else stepper.neighbours.rebuilds,
         "macro_final_orientation": None if macro is None else macro[-1].tolist(),
         "separated_volume_m3": None
