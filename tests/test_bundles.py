@@ -449,3 +449,70 @@ def test_reordered_bundles_keep_their_geometry_and_spatial_order_sorts_cells():
     cells = np.floor((points[spatial_order(points, 0.25)] - points.min(axis=0)) / 0.25)
     keys = (cells[:, 0] * 10 + cells[:, 1]) * 10 + cells[:, 2]
     assert np.all(np.diff(keys) >= 0)
+
+
+# --- optional bending stiffness ------------------------------------------------------------
+
+
+def test_bending_forces_are_the_exact_gradient_of_the_bending_energy():
+    """F = -dE_b/dx (central differences of E_b = 2 k (1 - p1 . p2), k = E I / (l1 + l2));
+    the forces of a chain sum to zero, so do their moments; small angles give
+    E_b = E I theta^2 / (2 l_mean)."""
+    from smcsim.bundles.chains import bending_forces
+
+    rng = np.random.default_rng(4)
+    nodes = np.cumsum(rng.normal(scale=1e-3, size=(6, 3)), axis=0)
+    offsets = np.array([0, 6])
+    rest = np.full(5, 1.5e-3)
+    stiffness = np.array([2.0e-6])
+    forces, _ = bending_forces(offsets, nodes, stiffness, rest)
+    numeric = np.zeros_like(nodes)
+    h = 1e-9
+    for n in range(6):
+        for d in range(3):
+            plus, minus = nodes.copy(), nodes.copy()
+            plus[n, d] += h
+            minus[n, d] -= h
+            numeric[n, d] = -(
+                bending_forces(offsets, plus, stiffness, rest)[1][0]
+                - bending_forces(offsets, minus, stiffness, rest)[1][0]
+            ) / (2 * h)
+    np.testing.assert_allclose(forces, numeric, rtol=1e-5, atol=1e-9 * np.abs(forces).max())
+    np.testing.assert_allclose(forces.sum(axis=0), 0.0, atol=1e-15)
+    np.testing.assert_allclose(np.cross(nodes, forces).sum(axis=0), 0.0, atol=1e-17)
+    theta = 1e-3
+    kinked = np.array([[0, 0, 0], [1, 0, 0], [1 + np.cos(theta), np.sin(theta), 0]]) * 1e-3
+    _, small = bending_forces(np.array([0, 3]), kinked, stiffness, np.full(2, 1e-3))
+    assert small[0] == pytest.approx(2.0e-6 * theta**2 / (2 * 1e-3), rel=1e-6)
+
+
+def test_a_kinked_stiff_bundle_straightens_in_resting_paste_and_a_thread_does_not():
+    """A 3-segment bundle bent by 30 degrees at both joints in still paste: with bending the
+    energy falls monotonically and the kink relaxes; a thread-like bundle keeps its shape."""
+    from smcsim.bundles.chains import bending_forces
+
+    angle = np.radians(30.0)
+    nodes = np.array(
+        [[0, 0, 0], [1, 0, 0], [1 + np.cos(angle), np.sin(angle), 0],
+         [1 + 2 * np.cos(angle), 2 * np.sin(angle), 0]]
+    ) * 2e-3  # fmt: skip
+    bundle = Bundles(
+        nodes=nodes, offsets=[0, 4], rest_length=np.full(3, 2e-3), width=[0.2e-3],
+        thickness=[0.2e-3], area=[AREA_02], youngs_modulus=[72e9],
+    )  # fmt: skip
+    still = SimpleShear(shear_rate=0.0, viscosity=10.0)
+    for bending in (True, False):
+        stepper = BundleStepper(bundle, still, bending=bending)
+        state = stepper.initial_state()
+        dt = min(stepper.stable_step(state), 1e-2)
+        energies = []
+        for _ in range(400):
+            state, _ = stepper.step(state, dt)
+            energies.append(
+                bending_forces(bundle.offsets, state.nodes, [1e-9], bundle.rest_length)[1][0]
+            )
+        if bending:
+            assert np.all(np.diff(energies) <= 1e-18)
+            assert energies[-1] < 0.05 * energies[0]
+        else:
+            np.testing.assert_allclose(state.nodes, nodes, atol=1e-12)

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from smcsim._parallel import batch_threads
 
-__all__ = ["axial_forces", "enforce_lengths", "solve_chains"]
+__all__ = ["axial_forces", "bending_forces", "enforce_lengths", "solve_chains"]
 
 
 @numba.njit(cache=True, inline="always")
@@ -225,3 +225,60 @@ def enforce_lengths(
             int(sweeps),
         )
     return float(worst.max()) if worst.size else 0.0
+
+
+@numba.njit(parallel=True, cache=True)
+def _bending_forces(offsets, nodes, stiffness, rest_length):
+    forces = np.zeros_like(nodes)
+    energy = np.zeros(offsets.size - 1)
+    for bundle in numba.prange(offsets.size - 1):
+        first = offsets[bundle]
+        last = offsets[bundle + 1] - 1
+        total = 0.0
+        for b in range(first + 1, last):
+            a, c = b - 1, b + 1
+            e1 = nodes[b] - nodes[a]
+            e2 = nodes[c] - nodes[b]
+            n1 = np.sqrt(e1[0] ** 2 + e1[1] ** 2 + e1[2] ** 2)
+            n2 = np.sqrt(e2[0] ** 2 + e2[1] ** 2 + e2[2] ** 2)
+            p1 = e1 / n1
+            p2 = e2 / n2
+            cos = p1[0] * p2[0] + p1[1] * p2[1] + p1[2] * p2[2]
+            # k = E I / (2 l_mean): E_b = 2 k (1 - cos) -> E I theta^2 / (2 l_mean)
+            segment = b - bundle  # the segment that starts at node b
+            k = stiffness[bundle] / (rest_length[segment - 1] + rest_length[segment])
+            total += 2.0 * k * (1.0 - cos)
+            for d in range(3):
+                g1 = (p2[d] - cos * p1[d]) / n1
+                g2 = (p1[d] - cos * p2[d]) / n2
+                forces[a, d] -= 2.0 * k * g1
+                forces[b, d] += 2.0 * k * (g1 - g2)
+                forces[c, d] += 2.0 * k * g2
+        energy[bundle] = total
+    return forces, energy
+
+
+def bending_forces(
+    offsets: NDArray[np.int64],
+    nodes: NDArray[np.float64],
+    bending_stiffness: NDArray[np.float64],
+    rest_length: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Node forces (N, 3) (N) and energy per bundle (B,) (J) of the optional bending
+    stiffness [smcsim choice; the thesis's bundles are threads without it].
+
+    At every interior node between segments with directions ``p1, p2`` and rest lengths
+    ``l1, l2`` the energy is ``E_b = 2 k (1 - p1 . p2)``, ``k = E I / (l1 + l2)``, which is
+    ``E I theta^2 / (2 l_mean)`` for small angles theta: the discrete form of
+    ``int E I kappa^2 / 2 ds`` with the curvature of 5.42. Forces ``-dE_b/dx`` are exact;
+    the sum over a chain's nodes is zero (no net force or torque). ``bending_stiffness``
+    (B,) is ``E I`` (N m^2). Explicit: stable while ``dt < l^2 / (6 k m)`` for node mobility
+    m (see :meth:`~smcsim.bundles.stepping.BundleStepper.stable_step`).
+    """
+    with batch_threads(len(nodes)):
+        return _bending_forces(
+            np.ascontiguousarray(offsets, dtype=np.int64),
+            np.ascontiguousarray(nodes, dtype=float),
+            np.ascontiguousarray(bending_stiffness, dtype=float),
+            np.ascontiguousarray(rest_length, dtype=float),
+        )

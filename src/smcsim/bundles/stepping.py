@@ -11,7 +11,8 @@ Per step, at the positions ``x`` and time ``t``:
    segment end moved more than half the skin), the contact forces (5.23 - 5.41) from the
    positions and the node velocities of the previous step (:mod:`smcsim.bundles.contacts`);
 4. each chain's force balance with the implicit truss gives the node velocities ``v_n``
-   (:mod:`smcsim.bundles.chains`), ``x_new = x + dt v``;
+   (:mod:`smcsim.bundles.chains`), ``x_new = x + dt v``; the optional bending stiffness
+   enters as an explicit node force;
 5. nodes are kept inside the mold: the node centre lies at least half the bundle
    thickness from the lower and upper surfaces (a hard wall contact, [smcsim choice]:
    a projection along z, exact for flat molds); optionally segments return to their
@@ -29,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from smcsim.bundles.chains import enforce_lengths, solve_chains
+from smcsim.bundles.chains import bending_forces, enforce_lengths, solve_chains
 from smcsim.bundles.contacts import ContactLaw, contact_forces
 from smcsim.bundles.data import Bundles
 from smcsim.bundles.drag import ResistanceLaw, node_drag_matrices, resistance_law
@@ -71,6 +72,9 @@ class BundleStepper:
             :class:`~smcsim.bundles.drag.ResistanceLaw`.
         contact_law: bundle-bundle interaction, or ``None`` to switch it off.
         inextensible: restore rest lengths after each step (to 1e-9).
+        bending: add the bending stiffness ``E I``, ``I = pi d_a d_b^3 / 64`` about the
+            soft axis (:func:`~smcsim.bundles.chains.bending_forces`; [smcsim choice], off
+            by default as in the thesis's thread-like bundles).
         skin: Verlet skin of the contact candidates as a multiple of the largest bundle
             thickness (>= 0): pairs within ``reach + skin`` are stored and the list is
             rebuilt once a segment end moved more than ``skin / 2``; a step moves a node
@@ -85,6 +89,7 @@ class BundleStepper:
         resistance: str | ResistanceLaw = "tirado",
         contact_law: ContactLaw | None = None,
         inextensible: bool = False,
+        bending: bool = False,
         skin: float = 2.0,
     ) -> None:
         if not skin >= 0.0:
@@ -94,6 +99,12 @@ class BundleStepper:
         self.law = resistance_law(resistance) if isinstance(resistance, str) else resistance
         self.contact_law = contact_law
         self.inextensible = bool(inextensible)
+        # E I about the bundle's soft axis (bending through its thickness), N m^2
+        self.bending_stiffness = (
+            bundles.youngs_modulus * np.pi * bundles.width * bundles.thickness**3 / 64.0
+            if bending
+            else None
+        )
         self.segment_start = bundles.segment_start
         self.segment_bundle = bundles.segment_bundle
         self.node_bundle = bundles.node_bundle
@@ -130,10 +141,24 @@ class BundleStepper:
     def stable_step(self, state: BundleState, courant: float = 0.25) -> float:
         """``courant`` times the smallest bundle thickness over the largest fluid speed at
         the nodes (s): no node moves through a neighbour or a wall in one step."""
-        velocity, _, _ = self.flow.sample(state.nodes, self.kernel_length, state.time)
+        velocity, viscosity, _ = self.flow.sample(state.nodes, self.kernel_length, state.time)
         speed = float(np.max(np.linalg.norm(velocity, axis=1), initial=0.0))
         thickness = float(self.bundles.thickness.min())
-        return np.inf if speed == 0.0 else courant * thickness / speed
+        step = np.inf if speed == 0.0 else courant * thickness / speed
+        if self.bending_stiffness is not None and self.bundles.segment_count:
+            # explicit bending: a node moved by delta bends its own joint by 2 delta / l and
+            # its neighbours' by delta / l, a stiffness of at most 12 k / l^2 (k = E I /
+            # (2 l)); an end node has half a segment's drag, mobility m = 2 / (6 pi R eta
+            # k_perp). Stable below dt = 2 / (12 k m / l^2); half of that is taken.
+            start = self.segment_start
+            eta = np.nan_to_num(viscosity, nan=float(np.nanmedian(viscosity)))
+            eta = 0.5 * (eta[start] + eta[start + 1])
+            rest = self.bundles.rest_length
+            rp = np.maximum(rest / (2.0 * self.segment_radius), 1.0)
+            resistance = 6.0 * np.pi * self.segment_radius * eta * self.law.perpendicular(rp)
+            k = self.bending_stiffness[self.segment_bundle] / (2.0 * rest)
+            step = min(step, float(np.min(rest**2 * resistance / (24.0 * k))))
+        return step
 
     def _project_walls(self, nodes: NDArray[np.float64], time: float) -> None:
         walls = self.flow.walls(nodes[:, 0], nodes[:, 1], time)
@@ -176,6 +201,11 @@ class BundleStepper:
         nodes = state.nodes
         velocity, viscosity, drag, resistance, uncovered = self.node_forces(state)
         rhs = np.einsum("nij,nj->ni", drag, velocity)
+        if self.bending_stiffness is not None:
+            bending, _ = bending_forces(
+                self.bundles.offsets, nodes, self.bending_stiffness, self.bundles.rest_length
+            )
+            rhs += bending
         pairs = touching = 0
         per_segment = None
         if self.neighbours is not None:

@@ -567,8 +567,8 @@ class InteractionConfig(_Frozen):
 class BundleRunConfig(_Frozen):
     """``end_time`` (s), largest step ``max_step`` (s), ``courant`` (a node moves at most
     that fraction of the bundle thickness per step), ``output_interval`` (s), generation
-    ``seed``, ``inextensible`` bundles, drag ``resistance`` law, checkpoint interval
-    (steps), ``max_steps``."""
+    ``seed``, ``inextensible`` bundles, ``bending`` stiffness (off: thread-like bundles as
+    in the thesis), drag ``resistance`` law, checkpoint interval (steps), ``max_steps``."""
 
     end_time: PositiveFloat = 1.0
     max_step: PositiveFloat = 1.0e-3
@@ -576,6 +576,7 @@ class BundleRunConfig(_Frozen):
     output_interval: PositiveFloat = 0.1
     seed: Annotated[int, Field(ge=0)] = 1
     inextensible: bool = False
+    bending: bool = False
     resistance: str = "tirado"
     checkpoint_interval: Annotated[int, Field(ge=1)] = 200
     max_steps: Annotated[int, Field(ge=1)] = 1_000_000

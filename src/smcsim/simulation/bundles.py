@@ -219,7 +219,7 @@ def build_bundle_model(case: BundleCase, base: Path | None = None) -> BundleMode
     flow = _flow(case, base)
     stepper = BundleStepper(
         bundles, flow, resistance=case.run.resistance, contact_law=_contact_law(case),
-        inextensible=case.run.inextensible,
+        inextensible=case.run.inextensible, bending=case.run.bending,
     )  # fmt: skip
     _, _, covered = flow.sample(bundles.nodes, stepper.kernel_length, 0.0)
     if not np.all(covered):
