@@ -143,6 +143,31 @@ def test_anisotropic_resistance_equals_the_kd_kl_form_of_5_18():
         np.testing.assert_allclose(direct, k_d * dv + k_l * np.linalg.norm(dv) * q, atol=1e-12)
 
 
+def test_a_law_given_as_kd_kl_is_accepted_in_the_anisotropic_form_only():
+    """ResistanceLaw.from_coefficients: k_d, k_l built from Tirado's k_par, k_perp give back
+    the same law; a lift of the wrong shape (peaking at 30 degrees) is refused."""
+    from smcsim.bundles.drag import ResistanceLaw
+
+    tirado = resistance_law("tirado")
+
+    def drag(rp, phi):
+        return drag_coefficients(tirado, rp, phi)[0]
+
+    def lift(rp, phi):
+        return drag_coefficients(tirado, rp, phi)[1]
+
+    law = ResistanceLaw.from_coefficients("mine", drag, lift)
+    p = np.array([2.0, 12.5, 30.0])
+    np.testing.assert_allclose(law.parallel(p), tirado.parallel(p), rtol=1e-12)
+    np.testing.assert_allclose(law.perpendicular(p), tirado.perpendicular(p), rtol=1e-12)
+
+    def skewed(rp, phi):
+        return lift(rp, phi) * (1.0 + np.sin(3 * phi))
+
+    with pytest.raises(ValueError, match="not of the anisotropic form"):
+        ResistanceLaw.from_coefficients("skewed", drag, skewed)
+
+
 def test_tirado_resistances_near_one_for_a_sphere_like_cylinder_and_ordered():
     law = resistance_law("tirado")
     assert law.parallel(1.0) == pytest.approx(1.0, abs=0.2)

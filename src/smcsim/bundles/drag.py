@@ -65,6 +65,45 @@ class ResistanceLaw:
     parallel: Callable[[np.ndarray], np.ndarray]
     perpendicular: Callable[[np.ndarray], np.ndarray]
 
+    @classmethod
+    def from_coefficients(
+        cls,
+        name: str,
+        drag: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        lift: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        *,
+        tolerance: float = 1e-3,
+    ) -> ResistanceLaw:
+        """A law given as ``k_d(rp, phi)`` and ``k_l(rp, phi)`` of (5.18), e.g. a fit to
+        Stokes-flow simulations of cylinder segments: ``k_par = k_d(rp, 0)``,
+        ``k_perp = k_d(rp, pi/2)``. The implicit chain solve needs a drag linear in the
+        relative velocity, which holds for the anisotropic form only, so the law must
+        match ``k_d = k_par cos^2 + k_perp sin^2``, ``k_l = (k_perp - k_par) sin cos`` to
+        ``tolerance`` (relative to k_perp) at rp in [1, 50], phi in [0, pi/2]; otherwise
+        ``ValueError`` says where it does not."""
+        rp = np.geomspace(1.0, 50.0, 12)[:, None]
+        phi = np.linspace(0.0, 0.5 * np.pi, 13)[None, :]
+        k_par = np.asarray(drag(rp, np.zeros_like(phi)), dtype=float)
+        k_perp = np.asarray(drag(rp, np.full_like(phi, 0.5 * np.pi)), dtype=float)
+        c, s = np.cos(phi), np.sin(phi)
+        scale = np.abs(k_perp)
+        drag_error = np.abs(drag(rp, phi) - (k_par * c**2 + k_perp * s**2)) / scale
+        lift_error = np.abs(lift(rp, phi) - (k_perp - k_par) * s * c) / scale
+        worst = np.maximum(drag_error, lift_error)
+        if not np.all(worst <= tolerance):
+            i, j = np.unravel_index(np.argmax(worst), worst.shape)
+            raise ValueError(
+                f"resistance law {name!r} is not of the anisotropic form K = k_par pp + "
+                f"k_perp (I - pp) (error {float(worst[i, j]):.3g} > tolerance {tolerance:g} at "
+                f"rp = {float(rp[i, 0]):.3g}, phi = {float(np.degrees(phi[0, j])):.3g} deg); "
+                "the implicit chain solve needs a drag linear in the relative velocity"
+            )
+        return cls(
+            name,
+            lambda p: np.asarray(drag(p, np.zeros_like(p)), dtype=float),
+            lambda p: np.asarray(drag(p, np.full_like(p, 0.5 * np.pi)), dtype=float),
+        )
+
 
 RESISTANCE_LAWS: Registry[ResistanceLaw] = Registry("resistance law")
 
