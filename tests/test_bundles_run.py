@@ -248,3 +248,24 @@ def test_random_stack_case_reports_contacts_against_the_estimate(tmp_path):
         assert measured == pytest.approx(estimate, rel=tolerance[item["volume_fraction"]])
         assert item["phi1"] == pytest.approx(2 / np.pi, abs=0.01)
     assert (tmp_path / "mapped.pvd").is_file()
+
+
+@pytest.mark.slow
+def test_squeeze_bundles_at_25_percent_match_the_thesis_contact_count(tmp_path):
+    """The linear compression stack with 25 % bundles (0.5 mm wide) for 0.3 s: the thesis
+    reports 87120 contact pairs among 37577 segments (4.63 per segment); counting pairs that
+    touch or lubricate (within h_s = d_b) smcsim has 4.55 (within 10 %); A_xx follows Jeffery
+    + IBOF within 0.03 despite the contacts."""
+    stack = {"origin": [0, 0, 0], "size": [0.05, 0.05, 0.005], "length": 0.025,
+             "elements": 10, "volume_fraction": 0.25, "area": 3.1416e-8, "width": 5e-4}  # fmt: skip
+    case = load_case(
+        "squeeze_bundles",
+        {"stack": [stack], "run.end_time": 0.3, "run.output_interval": 0.1,
+         "mapping.spacing": None},
+    )  # fmt: skip
+    result = run_bundle_case(case, tmp_path)
+    history = _history(tmp_path)
+    segments = result.summary["segment_count"]
+    per_segment = 2.0 * history["contact_pairs"][1:] / segments
+    assert np.all(np.abs(per_segment / (2 * 87120 / 37577) - 1) < 0.10)
+    assert np.abs(history["A_xx"] - history["macro_A_xx"]).max() < 0.03
