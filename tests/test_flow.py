@@ -192,10 +192,20 @@ def test_shear_thinning_viscosity_is_iterated_to_convergence():
     solver, state = channel_solver(20, 4, friction_law("hydrodynamic", coefficient=3e6), paste)
     solution = solver.solve(state, SPEED)
     assert 1 < solution.picard_iterations < solver.picard_iterations
+    assert solution.picard_converged
     fields = solution.cell_fields()
     fluid = solution.layout.fluid
     expected = paste(300.0, fields["shear_rate"][fluid])
     np.testing.assert_allclose(solution.viscosity[fluid], expected, rtol=1e-3)
+
+
+def test_a_picard_cap_reached_is_reported():
+    """The same shear-thinning solve stopped after one Picard iteration says so."""
+    paste = CrossWLFViscosity()
+    solver, state = channel_solver(20, 4, friction_law("hydrodynamic", coefficient=3e6), paste)
+    solver.picard_iterations = 1
+    solution = solver.solve(state, SPEED)
+    assert solution.picard_iterations == 1 and not solution.picard_converged
 
 
 def slab_layout(nz, gap=5e-3, columns=3):

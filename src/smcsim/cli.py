@@ -383,6 +383,12 @@ def run(
         f"{summary['wall_time_s']:.1f}",
     )
     console.print(table)
+    if summary["picard_unconverged_steps"]:
+        console.print(
+            f"[yellow]warning:[/] the Picard iterations hit their cap in "
+            f"{summary['picard_unconverged_steps']} of {summary['steps']} steps (history.csv, "
+            "picard_converged = 0): the viscosity or the friction slip did not settle"
+        )
     console.print(f"results written to [bold]{out}[/] (open fields.pvd in ParaView)")
 
 

@@ -83,7 +83,9 @@ class FlowState:
 class FlowSolution:
     """Result of one momentum solve: face velocities ``u`` (m/s), pressures ``p`` (Pa),
     ``force`` on the upper mold (N), the system, the solver ``reports`` of all Picard
-    iterations and the viscosity (nx, ny, nz) Pa s used."""
+    iterations, the viscosity (nx, ny, nz) Pa s used, the number of Picard iterations and
+    whether they converged (``False``: stopped at the cap ``picard_iterations`` before the
+    viscosity and the slip settled)."""
 
     layout: Layout
     system: StokesSystem
@@ -93,6 +95,7 @@ class FlowSolution:
     reports: list[SolveReport]
     viscosity: np.ndarray
     picard_iterations: int
+    picard_converged: bool = True
 
     @property
     def krylov_iterations(self) -> int:
@@ -236,6 +239,7 @@ class FlowSolver:
         if self._previous is not None and self._previous[0].shape == layout.u_index.shape:
             guess = _gather(layout, self._previous)
         iterations = 0
+        converged = False
         for iterations in range(1, self.picard_iterations + 1):  # noqa: B007
             eta = np.asarray(self.viscosity(temperature, shear_rate), dtype=float)
             eta = np.broadcast_to(eta, layout.shape)
@@ -256,12 +260,15 @@ class FlowSolver:
             shear_rate[layout.fluid] = system.shear_rate(u)
             settled = not self._shear_thinning(temperature, shear_rate, eta)
             if settled and (linear_friction or change <= self.picard_tolerance):
+                converged = True
                 break
             if not linear_friction:
                 slip = self._secant_slip(system, u)
         self._previous = _scatter(layout, u, p)
         force = system.upper_mold_force(u, p)
-        return FlowSolution(layout, system, u, p, force, reports, np.array(eta), iterations)
+        return FlowSolution(
+            layout, system, u, p, force, reports, np.array(eta), iterations, converged
+        )
 
     def _compressibility(self, state: FlowState, layout: Layout, dt: float):
         """``V / (K_t dt)`` (m^3/Pa) and the pressure ``p(rho)`` (Pa) of the fluid cells

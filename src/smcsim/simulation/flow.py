@@ -70,6 +70,7 @@ HISTORY_COLUMNS = (
     "fluid_cells",
     "picard_iterations",
     "krylov_iterations",
+    "picard_converged",
 )
 KEPT_CHECKPOINTS = 2
 
@@ -393,6 +394,7 @@ def run_flow_case(
             state.time, gap, p.speed, solution.force, filled, smc, mass,
             float(np.sum(state.temperature * state.mass) / max(mass, 1e-300)),
             int(layout.fluid.sum()), solution.picard_iterations, solution.krylov_iterations,
+            int(solution.picard_converged),
             *_sensor_pressures(model, solution),
         ]  # fmt: skip
         p.rows.append(row)
@@ -442,6 +444,7 @@ def run_flow_case(
         "outflow_mass_kg": state.outflow_mass,
         "compressible": compressible,
         "krylov_iterations": int(sum(row[10] for row in p.rows)),
+        "picard_unconverged_steps": int(sum(1 for row in p.rows if not row[11])),
         "wall_time_s": clock.perf_counter() - start,
         "error": error,
     }
