@@ -158,6 +158,11 @@ def test_straight_and_right_angle_curvature():
     curvature = node_curvature(nodes, [0, 6, 9])
     np.testing.assert_allclose(curvature, [0, 0, 0, 0, 0, 0, 0, 1.0, 0], atol=1e-14)
     np.testing.assert_allclose(segment_curvature(nodes, [0, 6, 9]), [0] * 5 + [1.0, 1.0])
+    np.testing.assert_array_equal(
+        segment_curvature(nodes, [0, 6, 9], curvature), segment_curvature(nodes, [0, 6, 9])
+    )
+    with pytest.raises(ValueError, match="node_values"):
+        segment_curvature(nodes, [0, 6, 9], curvature[:-1])
     folded = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
     assert node_curvature(folded, [0, 3])[1] == np.inf
 

@@ -78,18 +78,26 @@ def node_curvature(nodes: ArrayLike, offsets: ArrayLike) -> NDArray[np.float64]:
     return curvature
 
 
-def segment_curvature(nodes: ArrayLike, offsets: ArrayLike) -> NDArray[np.float64]:
+def segment_curvature(
+    nodes: ArrayLike, offsets: ArrayLike, node_values: ArrayLike | None = None
+) -> NDArray[np.float64]:
     """Curvature (S,) (1/m) of every segment: **[smcsim choice]** the mean of
     :func:`node_curvature` over the segment's end nodes that are interior nodes of the chain
     (so the first and last segment of a bundle take the value of their one interior node
     and are not halved by the zero at the chain end); a bundle of one segment has 0.
+    ``node_values`` (N,): the :func:`node_curvature` of these nodes when already computed.
 
     Raises:
         ValueError: as :func:`node_curvature`.
     """
     nodes = point_array("nodes", nodes)
     offsets = chain_offsets(offsets, len(nodes))
-    curvature = node_curvature(nodes, offsets)
+    if node_values is None:
+        curvature = node_curvature(nodes, offsets)
+    else:
+        curvature = np.asarray(node_values, dtype=float)
+        if curvature.shape != (len(nodes),):
+            raise ValueError(f"node_values must have shape ({len(nodes)},), got {curvature.shape}")
     interior = _interior(len(nodes), offsets).astype(float)
     last = np.zeros(len(nodes), dtype=bool)
     last[offsets[1:] - 1] = True

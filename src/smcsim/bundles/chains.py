@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from smcsim._parallel import batch_threads
 
-__all__ = ["axial_forces", "bending_forces", "enforce_lengths", "solve_chains"]
+__all__ = ["bending_forces", "enforce_lengths", "solve_chains"]
 
 
 @numba.njit(cache=True, inline="always")
@@ -169,15 +169,6 @@ def solve_chains(
             np.ascontiguousarray(axial_stiffness, dtype=float),
             float(dt),
         )
-
-
-def axial_forces(
-    segment_lengths: NDArray[np.float64],
-    rest_length: NDArray[np.float64],
-    segment_axial_stiffness: NDArray[np.float64],
-) -> NDArray[np.float64]:
-    """Truss forces ``T_s = E A (l_s - l0_s) / l0_s`` (N), (S,); positive in tension."""
-    return segment_axial_stiffness * (segment_lengths - rest_length) / rest_length
 
 
 @numba.njit(parallel=True, cache=True)

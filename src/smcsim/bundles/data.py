@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from smcsim._validate import in_open_range
+
 __all__ = [
     "Bundles",
     "concatenate",
@@ -32,12 +34,7 @@ def equivalent_diameter(area: ArrayLike) -> NDArray[np.float64]:
 
 def _per_bundle(name: str, value: ArrayLike, count: int) -> NDArray[np.float64]:
     values = np.broadcast_to(np.asarray(value, dtype=float), (count,)).copy()
-    bad = ~(np.isfinite(values) & (values > 0.0))
-    if np.any(bad):
-        raise ValueError(
-            f"Bundles.{name} = {float(values[bad][0])!r} is outside the allowed range (0, inf)"
-        )
-    return values
+    return in_open_range(f"Bundles.{name}", values)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

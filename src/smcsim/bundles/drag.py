@@ -51,6 +51,7 @@ __all__ = [
     "grid_sample",
     "grid_spread",
     "node_drag_matrices",
+    "perpendicular_resistance",
     "resistance_law",
 ]
 
@@ -173,6 +174,21 @@ def _add_segment_drag(drag, segment_start, directions, radius, k_par, k_perp, vi
                 drag[node, a, b] += scale * (k_par[s] * pp + k_perp[s] * (identity - pp))
 
 
+def _resistances(law: ResistanceLaw, lengths, radius) -> tuple[np.ndarray, np.ndarray]:
+    """``k_par, k_perp`` (S,) of segments of ``lengths`` and ``radius`` (m)."""
+    rp = _aspect(np.asarray(lengths, dtype=float) / (2.0 * np.asarray(radius, dtype=float)))
+    return (
+        np.ascontiguousarray(law.parallel(rp), dtype=float),
+        np.ascontiguousarray(law.perpendicular(rp), dtype=float),
+    )
+
+
+def perpendicular_resistance(law: ResistanceLaw, lengths, radius) -> NDArray[np.float64]:
+    """``6 pi R k_perp(rp)`` (m) per segment: its drag across its axis per unit viscosity
+    and relative speed, ``rp = l / (2 R)``."""
+    return 6.0 * np.pi * np.asarray(radius, dtype=float) * _resistances(law, lengths, radius)[1]
+
+
 def node_drag_matrices(
     segment_start: NDArray[np.int64],
     directions: NDArray[np.float64],
@@ -194,9 +210,7 @@ def node_drag_matrices(
         node_count: N.
         law: the resistance law.
     """
-    rp = _aspect(lengths / (2.0 * radius))
-    k_par = np.ascontiguousarray(law.parallel(rp), dtype=float)
-    k_perp = np.ascontiguousarray(law.perpendicular(rp), dtype=float)
+    k_par, k_perp = _resistances(law, lengths, radius)
     drag = np.zeros((node_count, 3, 3))
     args = (segment_start, directions, radius, k_par, k_perp, np.ascontiguousarray(viscosity))
     with batch_threads(len(segment_start)):

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from smcsim._validate import in_open_range
 from smcsim.bundles.drag import grid_sample
 from smcsim.geometry.mold import Mold
 
@@ -43,10 +44,7 @@ __all__ = [
 
 
 def _positive(owner: str, name: str, value: float) -> float:
-    value = float(value)
-    if not (np.isfinite(value) and value > 0.0):
-        raise ValueError(f"{owner}.{name} = {value!r} is outside the allowed range (0, inf)")
-    return value
+    return float(in_open_range(f"{owner}.{name}", value))
 
 
 def _finite(owner: str, name: str, value: float) -> float:

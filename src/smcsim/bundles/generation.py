@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from smcsim._validate import in_open_range
 from smcsim.bundles.data import Bundles, reordered, spatial_order
 from smcsim.geometry.charges import Stack
 from smcsim.orientation.sampling import initial_state, sample_directions
@@ -44,10 +45,7 @@ _MAX_PLACEMENTS = 50_000_000
 
 
 def _positive(name: str, value: float) -> float:
-    value = float(value)
-    if not (np.isfinite(value) and value > 0.0):
-        raise ValueError(f"BundleSpec.{name} = {value!r} is outside the allowed range (0, inf)")
-    return value
+    return float(in_open_range(f"BundleSpec.{name}", value))
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -33,7 +33,12 @@ from numpy.typing import NDArray
 from smcsim.bundles.chains import bending_forces, enforce_lengths, solve_chains
 from smcsim.bundles.contacts import ContactLaw, contact_forces
 from smcsim.bundles.data import Bundles
-from smcsim.bundles.drag import ResistanceLaw, node_drag_matrices, resistance_law
+from smcsim.bundles.drag import (
+    ResistanceLaw,
+    node_drag_matrices,
+    perpendicular_resistance,
+    resistance_law,
+)
 from smcsim.bundles.flows import Flow
 from smcsim.bundles.neighbours import SegmentNeighbours
 
@@ -114,6 +119,7 @@ class BundleStepper:
         self.segment_thickness = bundles.thickness[self.segment_bundle]
         self.node_thickness = bundles.thickness[self.node_bundle]
         self.kernel_length = self._kernel_length()
+        self._sample: tuple | None = None  # (time, nodes, fluid sample) of the last state
         self.neighbours = None
         if contact_law is not None and bundles.segment_count > 1:
             longest = float(bundles.rest_length.max())
@@ -141,7 +147,7 @@ class BundleStepper:
     def stable_step(self, state: BundleState, courant: float = 0.25) -> float:
         """``courant`` times the smallest bundle thickness over the largest fluid speed at
         the nodes (s): no node moves through a neighbour or a wall in one step."""
-        velocity, viscosity, _ = self.flow.sample(state.nodes, self.kernel_length, state.time)
+        velocity, viscosity, _ = self._fluid(state)
         speed = float(np.max(np.linalg.norm(velocity, axis=1), initial=0.0))
         thickness = float(self.bundles.thickness.min())
         step = np.inf if speed == 0.0 else courant * thickness / speed
@@ -151,11 +157,9 @@ class BundleStepper:
             # (2 l)); an end node has half a segment's drag, mobility m = 2 / (6 pi R eta
             # k_perp). Stable below dt = 2 / (12 k m / l^2); half of that is taken.
             start = self.segment_start
-            eta = np.nan_to_num(viscosity, nan=float(np.nanmedian(viscosity)))
-            eta = 0.5 * (eta[start] + eta[start + 1])
+            eta = 0.5 * (viscosity[start] + viscosity[start + 1])
             rest = self.bundles.rest_length
-            rp = np.maximum(rest / (2.0 * self.segment_radius), 1.0)
-            resistance = 6.0 * np.pi * self.segment_radius * eta * self.law.perpendicular(rp)
+            resistance = eta * perpendicular_resistance(self.law, rest, self.segment_radius)
             k = self.bending_stiffness[self.segment_bundle] / (2.0 * rest)
             step = min(step, float(np.min(rest**2 * resistance / (24.0 * k))))
         return step
@@ -171,15 +175,26 @@ class BundleStepper:
         low, high = np.minimum(low, middle), np.maximum(high, middle)
         np.clip(nodes[:, 2], low, high, out=nodes[:, 2])
 
-    def node_forces(self, state: BundleState):
-        """Fluid sample, drag matrices and the contact result at ``state``."""
-        nodes = state.nodes
-        velocity, viscosity, covered = self.flow.sample(nodes, self.kernel_length, state.time)
+    def _fluid(self, state: BundleState):
+        """Paste velocity (N, 3) and viscosity (N,) at the nodes and the count of nodes
+        outside the fluid (they get velocity 0 and the median viscosity). The sample of the
+        last state is kept, so ``stable_step`` and ``step`` of one state sample once."""
+        cached = self._sample
+        if cached is not None and cached[0] == state.time and cached[1] is state.nodes:
+            return cached[2]
+        velocity, viscosity, covered = self.flow.sample(state.nodes, self.kernel_length, state.time)
         uncovered = int(np.count_nonzero(~covered))
         if uncovered:
             fallback = float(np.median(viscosity[covered])) if np.any(covered) else 1.0
             viscosity = np.where(covered, viscosity, fallback)
             velocity = np.where(covered[:, None], velocity, 0.0)
+        self._sample = (state.time, state.nodes, (velocity, viscosity, uncovered))
+        return velocity, viscosity, uncovered
+
+    def node_forces(self, state: BundleState):
+        """Fluid sample, drag matrices and the contact result at ``state``."""
+        nodes = state.nodes
+        velocity, viscosity, uncovered = self._fluid(state)
         vectors = self.bundles.segment_vectors(nodes)
         lengths = np.linalg.norm(vectors, axis=1)
         directions = vectors / lengths[:, None]

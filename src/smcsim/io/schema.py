@@ -602,6 +602,11 @@ class MacroComparisonConfig(_Frozen):
     aspect_ratio: PositiveFloat = 72.9
     equivalent: Literal["cox", "zhang", "none"] = "cox"
 
+    @property
+    def xi(self) -> float:
+        """Shape factor from the equivalent aspect ratio of ``aspect_ratio``."""
+        return float(shape_factor(_EQUIVALENT[self.equivalent](self.aspect_ratio)))
+
     @field_validator("model")
     @classmethod
     def _model(cls, value: str) -> str:

@@ -57,7 +57,7 @@ from smcsim.io.fields import (
 from smcsim.io.plots import plot_bundle_history, plot_bundles_top_view, plot_top_maps
 from smcsim.io.schema import BundleCase
 from smcsim.io.writers import write_csv, write_json
-from smcsim.orientation import cox_aspect_ratio, evolve, shape_factor, zhang_aspect_ratio
+from smcsim.orientation import evolve
 from smcsim.orientation.contacts import orientation_functions, spherocylinder_excluded_volume
 
 __all__ = [
@@ -238,18 +238,15 @@ def _macro_reference(model: BundleModel, times: np.ndarray) -> np.ndarray | None
         return None
     if model.flow.velocity_gradient(0.0) is None:
         raise BundleRunError("[macro] needs a homogeneous flow (an analytic flow with slip)")
-    rp = config.aspect_ratio
-    re = {"cox": cox_aspect_ratio, "zhang": zhang_aspect_ratio, "none": float}[config.equivalent]
-    xi = float(shape_factor(re(rp)))
     A0 = global_orientation(model.bundles)
     times = np.asarray(times, dtype=float)
     return evolve(
-        A0, model.flow.velocity_gradient, times, model=config.model, xi=xi,
+        A0, model.flow.velocity_gradient, times, model=config.model, xi=config.xi,
         closure=config.closure,
     )  # fmt: skip
 
 
-def _segment_fields(model: BundleModel, state: BundleState, contacts) -> dict:
+def _segment_fields(model: BundleModel, state: BundleState, contacts, curvature) -> dict:
     bundles = model.bundles
     vectors = bundles.segment_vectors(state.nodes)
     directions = vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
@@ -259,24 +256,25 @@ def _segment_fields(model: BundleModel, state: BundleState, contacts) -> dict:
         "abs_px": np.abs(directions[:, 0]),
         "abs_py": np.abs(directions[:, 1]),
         "abs_pz": np.abs(directions[:, 2]),
-        "curvature_1_m": segment_curvature(state.nodes, bundles.offsets),
+        "curvature_1_m": segment_curvature(state.nodes, bundles.offsets, curvature),
         "contacts": segments.astype(np.int32),
         "bundle_id": bundles.segment_bundle.astype(np.int32),
         "stretch": bundles.segment_lengths(state.nodes) / bundles.rest_length - 1.0,
     }
 
 
-def _write_bundles(model, state, initial_nodes, contacts, out: Path, index: int) -> Path:
+def _write_bundles(model, state, initial_nodes, contacts, curvature, out, index) -> Path:
+    """The VTP of one output; ``curvature`` (N,) is the node curvature (5.42)."""
     bundles = model.bundles
     start = bundles.segment_start
     path = out / "bundles" / f"bundles_{index:05d}.vtp"
     write_segments_vtp(
         path, state.nodes, np.stack([start, start + 1], axis=1),
         point_data={
-            "curvature_1_m": node_curvature(state.nodes, bundles.offsets),
+            "curvature_1_m": curvature,
             "displacement_m": node_displacement(initial_nodes, state.nodes),
         },
-        cell_data=_segment_fields(model, state, contacts),
+        cell_data=_segment_fields(model, state, contacts, curvature),
     )  # fmt: skip
     return path
 
@@ -320,14 +318,13 @@ def _write_mapped(model, state, out: Path, index: int, plots: bool):
     return path, separation
 
 
-def _history_row(model, state, steps, dt, report, initial_lengths) -> list:
+def _history_row(model, state, steps, dt, report, initial_lengths, curvature) -> list:
     bundles = model.bundles
     A = global_orientation(bundles, state.nodes)
     drift = bundles.bundle_lengths(state.nodes) / initial_lengths - 1.0
     contacts = report.contacts_per_segment if report is not None else None
     per_segment = float(np.mean(contacts)) if contacts is not None else 0.0
     drag = report.drag_force.sum(axis=0) if report is not None else np.zeros(3)
-    curvature = node_curvature(state.nodes, bundles.offsets)
     return [
         state.time, dt, steps,
         0 if report is None else report.contact_pairs,
@@ -436,8 +433,10 @@ def run_bundle_case(
     def output(final: bool) -> None:
         nonlocal index, last_separation
         contacts = None if report is None else report.contacts_per_segment
-        rows.append(_history_row(model, state, steps, dt, report, initial_lengths))
-        pvd.add(state.time, _write_bundles(model, state, initial.nodes, contacts, out, index))
+        curvature = node_curvature(state.nodes, model.bundles.offsets)
+        rows.append(_history_row(model, state, steps, dt, report, initial_lengths, curvature))
+        path = _write_bundles(model, state, initial.nodes, contacts, curvature, out, index)
+        pvd.add(state.time, path)
         if mapped_pvd is not None:
             path, last_separation = _write_mapped(model, state, out, index, plots=final)
             mapped_pvd.add(state.time, path)
