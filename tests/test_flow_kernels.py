@@ -1,13 +1,15 @@
 """Fast paths of the 3D flow solver against slow references: the overflow passes on the
 box around the front against full-grid passes, the parallel Gram-Schmidt kernels against
-numpy products (GMRES against the direct solve: tests/test_flow.py)."""
+numpy products, the scaled saddle-point matrix against scipy's bmat and products (GMRES
+against the direct solve: tests/test_flow.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
-from smcsim.flow.kernels import project, subtract
+from smcsim.flow.kernels import project, saddle_point_matrix, subtract
 from smcsim.flow.layout import Layout
 from smcsim.flow.solver import OVERFLOW_PASSES, _pass_on_overflow, _shifted
 
@@ -85,3 +87,21 @@ def test_gram_schmidt_kernels_equal_numpy():
     expected = w - h @ V[:7]
     assert subtract(V, h, w) == pytest.approx(expected @ expected, rel=1e-12)
     np.testing.assert_allclose(w, expected, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("compressible", [False, True])
+def test_saddle_point_matrix_equals_scipy(compressible):
+    rng = np.random.default_rng(4)
+    n_u, n_p = 300, 70
+    A = sp.random(n_u, n_u, density=0.05, random_state=5, format="csr")
+    A = (A + A.T + sp.eye(n_u)).tocsr()
+    B = sp.random(n_p, n_u, density=0.03, random_state=6, format="csr")
+    c = rng.uniform(1e-3, 1e-2, n_p) if compressible else None
+    scale = rng.uniform(0.5, 2.0, n_u + n_p)
+    S = sp.diags(scale)
+    expected = (S @ sp.bmat([[A, B.T], [B, None if c is None else sp.diags(-c)]]) @ S).tocsr()
+    K = saddle_point_matrix(A, B, B.T.tocsr(), c, scale)
+    assert K.shape == expected.shape
+    assert abs(K - expected).max() <= 1e-15 * abs(expected).max()
+    x = rng.standard_normal(n_u + n_p)
+    np.testing.assert_allclose(K @ x, expected @ x, rtol=1e-12, atol=1e-12)

@@ -1,4 +1,5 @@
-"""Parallel Gram-Schmidt kernels of the Krylov solve (numba, threads over blocks).
+"""Kernels of the Krylov solve: the parallel Gram-Schmidt products (numba, threads over
+blocks) and the assembly of the scaled saddle-point matrix (serial).
 
 A single-threaded BLAS uses one core for the products of the Krylov basis ``V`` (m, n),
 row-major, with a vector. These kernels split the n entries into blocks that the threads
@@ -10,9 +11,10 @@ are reordered (``fastmath``): results agree with numpy to rounding, not bit for 
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 from numba import njit, prange
 
-__all__ = ["project", "subtract"]
+__all__ = ["project", "saddle_point_matrix", "subtract"]
 
 BLOCK = 2048
 """Entries per thread block (16 kB of doubles)."""
@@ -94,3 +96,60 @@ def subtract(V: np.ndarray, h: np.ndarray, w: np.ndarray) -> float:
     partial = np.empty(-(-w.size // BLOCK))
     _subtract(V, np.ascontiguousarray(h, dtype=np.float64), w, partial)
     return float(partial.sum())
+
+
+@njit(cache=True)
+def _saddle_point(a, bt, b, c, scale, indptr, indices, data):
+    a_ptr, a_idx, a_val = a
+    bt_ptr, bt_idx, bt_val = bt
+    b_ptr, b_idx, b_val = b
+    n_u = a_ptr.size - 1
+    pos = 0
+    indptr[0] = 0
+    for i in range(n_u):
+        s = scale[i]
+        for k in range(a_ptr[i], a_ptr[i + 1]):
+            j = a_idx[k]
+            indices[pos] = j
+            data[pos] = (s * a_val[k]) * scale[j]
+            pos += 1
+        for k in range(bt_ptr[i], bt_ptr[i + 1]):
+            j = n_u + bt_idx[k]
+            indices[pos] = j
+            data[pos] = (s * bt_val[k]) * scale[j]
+            pos += 1
+        indptr[i + 1] = pos
+    for r in range(b_ptr.size - 1):
+        i = n_u + r
+        s = scale[i]
+        for k in range(b_ptr[r], b_ptr[r + 1]):
+            j = b_idx[k]
+            indices[pos] = j
+            data[pos] = (s * b_val[k]) * scale[j]
+            pos += 1
+        if c.size:
+            indices[pos] = i
+            data[pos] = (s * -c[r]) * s
+            pos += 1
+        indptr[i + 1] = pos
+
+
+def saddle_point_matrix(A, B, BT, compressibility, scale):
+    """The scaled saddle-point matrix ``S [[A, B^T], [B, -diag(c)]] S`` in CSR, in one
+    pass over the blocks (what ``diags(scale) @ bmat(...) @ diags(scale)`` gives, entry
+    for entry, without the COO round trip and the two sparse products).
+
+    ``A`` (n_u, n_u), ``B`` (n_p, n_u) and ``BT`` = ``B^T`` (n_u, n_p) CSR matrices;
+    ``compressibility`` ``c`` (n_p,) or None (incompressible: no pressure block);
+    ``scale`` (n_u + n_p,) the diagonal of ``S``. Rows keep the column order of the
+    blocks (sorted when theirs are)."""
+    n_u, n_p = A.shape[0], B.shape[0]
+    c = np.zeros(0) if compressibility is None else np.asarray(compressibility, dtype=float)
+    nnz = A.nnz + BT.nnz + B.nnz + c.size
+    index = np.int32 if max(nnz, n_u + n_p) < np.iinfo(np.int32).max else np.int64
+    indptr = np.empty(n_u + n_p + 1, dtype=index)
+    indices = np.empty(nnz, dtype=index)
+    data = np.empty(nnz)
+    blocks = [(m.indptr, m.indices, np.asarray(m.data, dtype=float)) for m in (A, BT, B)]
+    _saddle_point(*blocks, c, np.asarray(scale, dtype=float), indptr, indices, data)
+    return sp.csr_matrix((data, indices, indptr), shape=(n_u + n_p, n_u + n_p))

@@ -32,7 +32,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from pyamg import amg_core
 
-from smcsim.flow.kernels import project, subtract
+from smcsim.flow.kernels import project, saddle_point_matrix, subtract
 from smcsim.flow.stokes import StokesSystem
 
 __all__ = ["FlowSolverError", "Preconditioner", "SolveReport", "solve"]
@@ -70,13 +70,15 @@ class Preconditioner:
     pressure: object = None
     viscous: np.ndarray | None = None
 
-    def apply(self, B: sp.csr_matrix, r: np.ndarray) -> np.ndarray:
+    def apply(self, B: sp.csr_matrix, r: np.ndarray, BT: sp.csr_matrix | None = None) -> np.ndarray:
+        """``P^-1 r`` for ``r`` (n_u + n_p,) of the unscaled system; ``B`` (n_p, n_u) and,
+        where at hand, ``BT`` = ``B^T`` in CSR (a faster product than ``B.T``)."""
         n_u = B.shape[1]
         r_u, r_q = r[:n_u], r[n_u:]
         out = np.empty(r.size)
         q = out[n_u:]
         np.negative(self.pressure(r_q) + self.viscous * r_q, out=q)
-        rhs = r_u - B.T @ q
+        rhs = r_u - (B.T if BT is None else BT) @ q
         for block, part in zip(self.velocity, self.velocity_slices, strict=False):
             out[part] = block(rhs[part])
         return out
@@ -468,15 +470,13 @@ def solve(
 
     if method not in METHODS:
         raise ValueError(f"method = {method!r} is not one of {METHODS}")
-    A, B = system.A, system.B
+    A, B = sp.csr_matrix(system.A), sp.csr_matrix(system.B)
     n_u, _n_p = A.shape[0], B.shape[0]
-    C = None if system.compressibility is None else sp.diags(-system.compressibility)
-    K = sp.bmat([[A, B.T], [B, C]], format="csr")
+    BT = B.T.tocsr()
     fluid = system.layout.fluid
     pressure_scale = np.sqrt(system.viscosity[fluid] / system.layout.volume[fluid])
     scale = np.concatenate([1.0 / np.sqrt(np.maximum(A.diagonal(), 1e-300)), pressure_scale])
-    S = sp.diags(scale)
-    K_scaled = (S @ K @ S).tocsr()
+    K_scaled = saddle_point_matrix(A, B, BT, system.compressibility, scale)
     rhs = scale * np.concatenate([system.f, system.g])
     x0 = None
     if initial is not None:
@@ -497,7 +497,7 @@ def solve(
         inverse = 1.0 / scale
 
         def apply(r_scaled):
-            return preconditioner.apply(B, r_scaled * inverse) * inverse
+            return preconditioner.apply(B, r_scaled * inverse, BT) * inverse
 
         x, iterations = right_gmres(K_scaled, rhs, apply, x0=x0, rtol=rtol, maxiter=maxiter)
     solve_time = time.perf_counter() - start - setup
