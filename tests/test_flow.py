@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from smcsim.flow.layout import Layout, column_cells
+from smcsim.flow.layout import Layout, column_cells, loose_cells
 from smcsim.flow.linear import solve
-from smcsim.flow.solver import FlowSolver, FlowState
+from smcsim.flow.solver import FlowSolver, FlowState, _supported
 from smcsim.flow.stokes import assemble
 from smcsim.rheology.friction import friction_law
 from smcsim.rheology.paste import CrossWLFViscosity, NewtonianViscosity
@@ -320,3 +320,43 @@ def test_indefinite_viscosity_tensor_is_rejected():
     )
     with pytest.raises(ValueError, match="positive definite on deviatoric"):
         fiber_viscosity_matrix(2 * 0.2 * ETA * identity, ETA)
+
+
+def loose_cell_layout():
+    """Channel 6 x 2 x 6 cells, fluid in the first three columns and one front cell per row
+    (level 2 of column 3) with air above and below it: a loose cell along z."""
+    spacing = (1.0e-3, 1.0e-3, 0.5e-3)
+    nx, ny, nz = 6, 2, 6
+    fluid = np.zeros((nx, ny, nz), dtype=bool)
+    fluid[:3] = True
+    fluid[3, :, 2] = True
+    z_edges = np.arange(nz + 1) * spacing[2]
+    gap = np.full((nx, ny), nz * spacing[2])
+    return Layout.build(spacing, z_edges, np.zeros((nx, ny)), gap, fluid)
+
+
+def test_a_loose_front_cell_is_tied_to_the_smc():
+    """A fluid cell with air above and below shares no edge of four fluid cells with the
+    SMC; without its corner edges it could translate vertically at no dissipation (two
+    zero eigenvalues of A here, one per cell). With them A is positive definite."""
+    layout = loose_cell_layout()
+    loose = loose_cells(layout.fluid, layout.is_open)
+    assert loose[2].sum() == 2 and not loose[0].any() and not loose[1].any()
+    system = assemble(layout, np.full(layout.shape, ETA), wall_speed=SPEED)
+    eigenvalues = np.linalg.eigvalsh(system.A.toarray())
+    assert eigenvalues[0] > 1e-3 * eigenvalues[-1]
+
+
+def test_a_full_front_cell_waits_while_it_would_be_loose():
+    """A full front cell with air above and below stays a front cell (its SMC is kept)
+    until a neighbour in its column fills; then both turn fluid."""
+    layout = loose_cell_layout()
+    kept = layout.fluid.copy()
+    kept[3] = False
+    candidates = np.zeros_like(kept)
+    candidates[3, :, 2] = True
+    fluid = _supported(kept, candidates, layout.is_open)
+    assert not fluid[3].any() and np.array_equal(fluid, kept)
+    candidates[3, :, 1] = True
+    fluid = _supported(kept, candidates, layout.is_open)
+    assert fluid[3, :, 1:3].all() and fluid.sum() == kept.sum() + 4

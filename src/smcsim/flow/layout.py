@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Layout", "column_cells", "owner_cells"]
+__all__ = ["Layout", "column_cells", "loose_cells", "owner_cells"]
 
 SIDES = ("x-", "x+", "y-", "y+")
 
@@ -70,6 +70,32 @@ def owner_cells(first: np.ndarray, last: np.ndarray, nz: int) -> np.ndarray:
     k = np.arange(nz)
     owner = np.clip(k, first[..., None], last[..., None])
     return np.where(first[..., None] >= 0, owner, -1)
+
+
+def loose_cells(fluid: np.ndarray, is_open: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Fluid cells with air on both sides along x, y and z: three (nx, ny, nz) bool masks.
+
+    ``fluid``, ``is_open`` (nx, ny, nz) bool; air is an open cell that is not fluid (a
+    closed cell or the grid's end is no air). Such a cell (a front cell that filled
+    before the cells above and below it, say) shares no edge of four fluid cells with the
+    SMC in the planes containing that axis, so its two face velocities along the axis
+    could move together at no dissipation: a zero-energy mode of the velocity block.
+    The solver does not let a front cell turn fluid while it would be loose, and the
+    operator ties a loose cell to the SMC through its corner edges
+    (:mod:`smcsim.flow.stokes`)."""
+    fluid = np.asarray(fluid, dtype=bool)
+    air = np.asarray(is_open, dtype=bool) & ~fluid
+    masks = []
+    for axis in range(3):
+        width = [(0, 0)] * 3
+        width[axis] = (1, 1)
+        padded = np.pad(air, width, constant_values=False)
+        lower = [slice(None)] * 3
+        upper = [slice(None)] * 3
+        lower[axis] = slice(None, -2)
+        upper[axis] = slice(2, None)
+        masks.append(fluid & padded[tuple(lower)] & padded[tuple(upper)])
+    return tuple(masks)
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from smcsim.flow.energy import conduct, viscous_heat
-from smcsim.flow.layout import Layout, column_cells, owner_cells
+from smcsim.flow.layout import Layout, column_cells, loose_cells, owner_cells
 from smcsim.flow.linear import Preconditioner, SolveReport, solve
 from smcsim.flow.stokes import StokesSystem, assemble
 from smcsim.rheology.eos import LinearEOS, TabulatedEOS
@@ -429,10 +429,27 @@ class FlowSolver:
         kept = owned
         if self.eos is None:  # a fluid cell that drained (free surface) is a front cell again
             kept = owned & (moved >= (1.0 - DRAIN_TOLERANCE) * layout.volume)
-        fluid = (kept | (full & (moved > 0))) & is_open
+        fluid = _supported(kept & is_open, full & (moved > 0) & is_open, is_open)
         if self.eos is not None:
             moved = np.where(fluid, layout.volume, moved)
         return moved, carried, fluid, layout
+
+
+def _supported(kept: np.ndarray, candidates: np.ndarray, is_open: np.ndarray) -> np.ndarray:
+    """Fluid cells after a fill: ``kept`` (nx, ny, nz) bool the cells that stay fluid,
+    ``candidates`` the full front cells and ``is_open`` the open cells. A candidate that
+    would be loose (air on both sides along an axis, :func:`smcsim.flow.layout.loose_cells`)
+    waits until a neighbour fills: it would otherwise add a zero-energy mode to the momentum solve.
+    Dropping one candidate can loosen another, so this repeats until nothing changes."""
+    candidates = candidates & ~kept
+    waiting = np.zeros_like(candidates)
+    while True:
+        fluid = kept | (candidates & ~waiting)
+        loose = np.logical_or.reduce(loose_cells(fluid, is_open))
+        newly = loose & candidates & ~waiting
+        if not np.any(newly):
+            return fluid
+        waiting |= newly
 
 
 def _scatter(layout: Layout, u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -13,7 +13,8 @@ on the side walls. The discretisation is variational: the dissipation rate is th
 
 over the normal strain rates of the fluid cells and the engineering shear rates
 ``gamma`` of the grid edges whose four cells are fluid (so a free surface or a free-slip
-wall carries no shear traction), plus one *wall edge* per wall face with
+wall carries no shear traction; a *loose* fluid cell, with air on both sides along an axis,
+also keeps its re-entrant corner edges, see ``_shear_edges``), plus one *wall edge* per wall face with
 ``gamma = -u / (d + eta / lambda)`` and weight ``eta A (d + eta / lambda)``: this is exactly
 the half-cell Robin term ``beta u^2 A``, ``beta = 1 / (1 / lambda + d / eta)``, of a wall at
 distance ``d`` with slip coefficient ``lambda`` (no-slip: ``lambda = inf``; free slip:
@@ -39,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from smcsim.flow.layout import Layout
+from smcsim.flow.layout import Layout, loose_cells
 from smcsim.tensors import to_mandel4
 
 __all__ = ["StokesSystem", "assemble", "fiber_viscosity_matrix"]
@@ -299,9 +300,10 @@ def assemble(
     )  # fmt: skip
 
     centre = np.where(layout.is_open, 0.5 * (layout.top + layout.bottom), np.nan)
+    loose = loose_cells(layout.fluid, layout.is_open)
     for transpose in (False, True):
-        _lateral_rows(rows, layout, eta, centre, slip_top, slip_bottom, slip_side, transpose)
-    _in_plane_shear_rows(rows, layout, eta, height)
+        _lateral_rows(rows, layout, eta, centre, slip_top, slip_bottom, slip_side, transpose, loose)
+    _in_plane_shear_rows(rows, layout, eta, height, loose)
 
     E = rows.matrix(rows.entries, n_u)
     weights = np.concatenate(rows.weights)
@@ -351,7 +353,7 @@ def assemble(
     )  # fmt: skip
 
 
-def _lateral_rows(rows, layout, eta, centre, slip_top, slip_bottom, slip_side, transpose):
+def _lateral_rows(rows, layout, eta, centre, slip_top, slip_bottom, slip_side, transpose, loose):
     """Shear rows in the (lateral, z) plane for u (``transpose=False``) or v, and the
     wall rows of that lateral component (upper/lower mold, side walls) and of w."""
     dx, dy, _ = layout.spacing
@@ -374,11 +376,15 @@ def _lateral_rows(rows, layout, eta, centre, slip_top, slip_bottom, slip_side, t
     plane = 2 if transpose else 1  # shear component code: xz for u, yz for v
 
     # interior edges (face i in 1..n0-1, z plane k in 1..nz-1): gamma = du/dz + dw/dx
-    f4 = fluid[:-1, :, :-1] & fluid[1:, :, :-1] & fluid[:-1, :, 1:] & fluid[1:, :, 1:]
-    i, j, k = np.nonzero(f4)
+    quad = (slice(None, -1), slice(1, None))
+    corners = [(a, slice(None), c) for c in quad for a in quad]
+    near = _swap(loose[1 if transpose else 0] | loose[2], transpose)
+    i, j, k = np.nonzero(
+        _shear_edges(*([array[c] for c in corners] for array in (fluid, is_open, near)))
+    )
     i, k = i + 1, k + 1
     lower_u, upper_u = index[i, j, k - 1], index[i, j, k]
-    ok = (lower_u >= 0) & (upper_u >= 0)
+    ok = (lower_u >= 0) & (upper_u >= 0) & (w_index[i, j, k] >= 0) & (w_index[i - 1, j, k] >= 0)
     i, j, k, lower_u, upper_u = i[ok], j[ok], k[ok], lower_u[ok], upper_u[ok]
     dzc = face_z[i, j, k] - face_z[i, j, k - 1]
     eta_edge = 0.25 * (e[i - 1, j, k - 1] + e[i, j, k - 1] + e[i - 1, j, k] + e[i, j, k])
@@ -481,14 +487,18 @@ def _wall_rows(rows, unknown, distance, eta_wall, slip, wall_area, cells, compon
     rows.add(terms, eta_wall * wall_area * reach, component, cells, vertical_terms=terms)
 
 
-def _in_plane_shear_rows(rows, layout, eta, height):
+def _in_plane_shear_rows(rows, layout, eta, height, loose):
     """Edges (x face i, y face j, level k) whose four cells are fluid:
     ``gamma_xy = du/dy + dv/dx``."""
     dx, dy, _ = layout.spacing
     fluid = layout.fluid
     pidx = layout.pressure_index
-    f4 = fluid[:-1, :-1] & fluid[1:, :-1] & fluid[:-1, 1:] & fluid[1:, 1:]
-    i, j, k = np.nonzero(f4)
+    quad = (slice(None, -1), slice(1, None))
+    corners = [(a, b) for b in quad for a in quad]
+    near = loose[0] | loose[1]
+    i, j, k = np.nonzero(
+        _shear_edges(*([array[c] for c in corners] for array in (fluid, layout.is_open, near)))
+    )
     i, j = i + 1, j + 1
     u_lo, u_hi = layout.u_index[i, j - 1, k], layout.u_index[i, j, k]
     v_lo, v_hi = layout.v_index[i - 1, j, k], layout.v_index[i, j, k]
@@ -503,6 +513,27 @@ def _in_plane_shear_rows(rows, layout, eta, height):
         [(u_hi, 1.0 / dy), (u_lo, -1.0 / dy), (v_hi, 1.0 / dx), (v_lo, -1.0 / dx)],
         eta_edge * dx * dy * h_edge, 0, cells,
     )  # fmt: skip
+
+
+def _shear_edges(fluid: list[np.ndarray], is_open: list[np.ndarray], loose: list[np.ndarray]):
+    """Edges that carry a shear rate, from the flags of their four cells (lists of four
+    arrays of one shape): ``fluid``, ``is_open`` and ``loose`` (a fluid cell with air on
+    both sides along one of the edge plane's axes, :func:`_loose_cells`).
+
+    An edge inside the SMC (four fluid cells) carries its shear rate with its whole control
+    volume. An edge on a flat free surface (two fluid cells) carries none, the
+    zero-traction condition of the surface, and neither does an edge where a mold closes a
+    cell (the wall rows carry the friction there). An edge at a re-entrant corner of the
+    free surface (three fluid cells and one open air cell) carries its shear rate only
+    where one of its cells is loose, with the three quarters of its control volume that
+    are fluid (the callers' weight ``eta_edge = sum(eta) / 4`` over the fluid cells): that
+    ties the loose cell to the SMC and removes its zero-energy mode, and leaves the
+    operator unchanged everywhere else (all corner edges, tried on the 3D press
+    rheometer, raised the force spikes where front columns turn fluid from 2.7 % to
+    3.9 %)."""
+    count = sum(f.astype(np.int8) for f in fluid)
+    corner = (count == 3) & np.logical_and.reduce(is_open) & np.logical_or.reduce(loose)
+    return (count == 4) | corner
 
 
 def _cell_strain_operator(E, lift, kind, cells, n_p):
