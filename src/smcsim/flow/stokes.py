@@ -14,11 +14,11 @@ on the side walls. The discretisation is variational: the dissipation rate is th
 over the normal strain rates of the fluid cells and the engineering shear rates
 ``gamma`` of the grid edges whose four cells are fluid (so a free surface or a free-slip
 wall carries no shear traction; a *loose* fluid cell, with air on both sides along an axis,
-also keeps its re-entrant corner edges, see ``_shear_edges``), plus one *wall edge* per wall face with
-``gamma = -u / (d + eta / lambda)`` and weight ``eta A (d + eta / lambda)``: this is exactly
-the half-cell Robin term ``beta u^2 A``, ``beta = 1 / (1 / lambda + d / eta)``, of a wall at
-distance ``d`` with slip coefficient ``lambda`` (no-slip: ``lambda = inf``; free slip:
-``lambda = 0``), and ``gamma`` is then the wall shear rate ``tau / eta``. With
+also keeps its re-entrant corner edges, see ``_shear_edges``), plus one *wall edge* per
+wall face with ``gamma = -u / (d + eta / lambda)`` and weight ``eta A (d + eta / lambda)``:
+this is exactly the half-cell Robin term ``beta u^2 A``, ``beta = 1 / (1 / lambda + d / eta)``,
+of a wall at distance ``d`` with slip coefficient ``lambda`` (no-slip: ``lambda = inf``;
+free slip: ``lambda = 0``), and ``gamma`` is then the wall shear rate ``tau / eta``. With
 ``E`` the strain-rate operator (rows: strain rates, columns: face velocities) and ``W`` the
 weights, the velocity block is ``A = E^T W E`` (symmetric positive definite), the
 constraint block ``B`` holds the face areas (``B u`` = outflow of each fluid cell in
