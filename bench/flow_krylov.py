@@ -10,7 +10,8 @@ preconditioner (``schur="columns"``) for every solve. Timed, medians over ``--re
 - the sparse product ``K x`` of the scaled saddle-point matrix (scipy's CSR product) and
   one preconditioner application (three V-cycles and the Schur approximation);
 - the GMRES solve at rtol 1e-8 and 1e-6 (cold start): smcsim's ``right_gmres`` (one
-  Gram-Schmidt pass with the reorthogonalisation test, parallel kernels) against the
+  Gram-Schmidt pass with the reorthogonalisation test, numba kernels on
+  ``GRAM_SCHMIDT_THREADS`` threads) against the
   reference ``reference_gmres`` below (the previous code: two classical Gram-Schmidt
   passes always, numpy BLAS products), both with smcsim's preconditioner, with the relative max
   difference of the two solutions and their relative residuals;

@@ -32,7 +32,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from pyamg import amg_core
 
-from smcsim.flow.kernels import project, saddle_point_matrix, subtract
+from smcsim._parallel import batch_threads
+from smcsim.flow.kernels import GRAM_SCHMIDT_THREADS, project, saddle_point_matrix, subtract
 from smcsim.flow.stokes import StokesSystem
 
 __all__ = ["FlowSolverError", "Preconditioner", "SolveReport", "solve"]
@@ -388,6 +389,7 @@ def right_gmres(
     rtol: float = 1e-9,
     restart: int = 60,
     maxiter: int = 500,
+    threads: int = GRAM_SCHMIDT_THREADS,
 ) -> tuple[np.ndarray, int]:
     """Right-preconditioned restarted GMRES (classical Gram-Schmidt with a selective
     reorthogonalisation, Givens rotations).
@@ -398,7 +400,14 @@ def right_gmres(
     BLAS-2 products over the preallocated basis block, :mod:`smcsim.flow.kernels`) and a
     second one only where the first removed most of it (the Daniel-Gragg-Kaufman-Stewart
     test ``||w_new|| < ||w|| / sqrt(2)``), which keeps the basis orthogonal to working
-    precision as two passes always do. Returns ``(x, iterations)``."""
+    precision as two passes always do. ``threads``: numba threads of those kernels (see
+    :data:`smcsim.flow.kernels.GRAM_SCHMIDT_THREADS`; inside an outer ``batch_threads``
+    block the outer choice holds). Returns ``(x, iterations)``."""
+    with batch_threads(b.size, threads):
+        return _right_gmres(A, b, preconditioner, x0, rtol, restart, maxiter)
+
+
+def _right_gmres(A, b, preconditioner, x0, rtol, restart, maxiter):
     n = b.size
     x = np.zeros(n) if x0 is None else np.array(x0, dtype=float)
     target = rtol * np.linalg.norm(b)
