@@ -382,6 +382,53 @@ def test_stack_fractions_fill_the_stack_volume():
     )
 
 
+def test_draped_stack_follows_the_lower_mold_of_the_dome():
+    """A draped 3 mm stack on the dome's flank, opened 1 mm above the lower mold, holds its
+    thickness times its footprint in every column (the cells' fractions sum to it), lies
+    between z_l + 1 mm and z_l + 4 mm, and one thicker than the gap above its offset
+    (dome gap 5 mm at stroke 0 here) is rejected with the allowed range."""
+    base = dome()
+    mold = from_arrays(base.x, base.y, base.lower, base.lower + 0.005)
+    stack = Stack(
+        origin=(0.0, 0.007, 0.001), size=(0.03, 0.08, 0.003), temperature=ROOM, draped=True
+    )
+    check_charges(mold, [stack])
+    grid = CartesianGrid.covering(mold, (0.002, 0.002, 0.0005))
+    filled = stack_fractions(mold, grid, [stack], samples=4)[0]
+    assert filled.sum() * grid.cell_volume == pytest.approx(0.03 * 0.08 * 0.003, rel=1e-9)
+    lower, _ = column_bounds(mold, grid, 0.0, where="cells")
+    ii, jj, kk = np.nonzero(filled > 0.999)  # full cells, within the lower mold's
+    z_edges = grid.face_coordinates(2)  # variation over a column (< dz / 2 here)
+    assert ii.size > 0
+    assert np.all(z_edges[kk] >= lower[ii, jj] + 0.001 - 0.0005)
+    assert np.all(z_edges[kk + 1] <= lower[ii, jj] + 0.004 + 0.0005)
+    thick = Stack(
+        origin=(0.0, 0.007, 0.001), size=(0.03, 0.08, 0.0045), temperature=ROOM, draped=True
+    )
+    with pytest.raises(ValueError, match=r"stacks\[0\]\.size\[2\] = 0\.0045 m .* \(0, 0\.004\]"):
+        check_charges(mold, [thick])
+    below = Stack(
+        origin=(0.0, 0.007, -0.001), size=(0.03, 0.08, 0.002), temperature=ROOM, draped=True
+    )
+    with pytest.raises(ValueError, match=r"stacks\[0\]\.origin\[2\] = -0\.001 m .* \[0, inf\)"):
+        check_charges(mold, [below])
+    with pytest.raises(ValueError, match=r"draped and Stack\.fills_cavity"):
+        Stack(origin=(0, 0, 0), size=(1, 1, 1), temperature=ROOM, draped=True, fills_cavity=True)
+
+
+def test_draped_stacks_overlap_by_their_offsets():
+    """Two draped stacks on one footprint: one above the other touches, a thicker lower one
+    overlaps the upper one."""
+    base = dome()
+    mold = from_arrays(base.x, base.y, base.lower, base.lower + 0.005)
+    low = Stack(origin=(0.0, 0.0, 0.0), size=(0.03, 0.08, 0.002), temperature=ROOM, draped=True)
+    high = Stack(origin=(0.0, 0.0, 0.002), size=(0.03, 0.08, 0.002), temperature=ROOM, draped=True)
+    check_charges(mold, [low, high])
+    thick = Stack(origin=(0.0, 0.0, 0.0), size=(0.03, 0.08, 0.003), temperature=ROOM, draped=True)
+    with pytest.raises(ValueError, match=r"stacks\[1\]\.origin = .* into stacks\[0\]"):
+        check_charges(mold, [high, thick])
+
+
 # --- validation -------------------------------------------------------------------------------
 
 

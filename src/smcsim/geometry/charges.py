@@ -60,15 +60,36 @@ class _Box:
 class Stack(_Box):
     """A charge stack: box ``origin`` (lower corner) + ``size`` (m), initial
     ``temperature`` (K, > 0); ``fills_cavity`` lets the box reach beyond the mold surfaces
-    and outside the outline, the material being the box's part of the cavity."""
+    and outside the outline, the material being the box's part of the cavity.
+
+    ``draped`` stacks lie on the lower mold, as plies laid on a curved mold do: the
+    footprint is ``origin[:2] + size[:2]`` as for a box, but the material fills
+    ``z_l(x, y) + origin[2] ... z_l(x, y) + origin[2] + size[2]``, so ``origin[2]`` (>= 0)
+    is the stack's distance from the lower mold and ``size[2]`` its thickness."""
 
     temperature: float
     fills_cavity: bool = False
+    draped: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
         object.__setattr__(self, "temperature", positive("Stack.temperature", self.temperature))
         object.__setattr__(self, "fills_cavity", bool(self.fills_cavity))
+        object.__setattr__(self, "draped", bool(self.draped))
+        if self.draped and self.fills_cavity:
+            raise ValueError("Stack.draped and Stack.fills_cavity exclude each other")
+
+    def z_range(self, lower: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bottom and top (m) of the stack's material over lower-mold heights ``lower`` (m,
+        any shape): the box's z range, or for a draped stack its offsets from ``lower``."""
+        lower = np.asarray(lower, dtype=float)
+        if self.draped:
+            bottom = lower + self.origin[2]
+            return bottom, bottom + self.size[2]
+        return (
+            np.full(lower.shape, self.origin[2]),
+            np.full(lower.shape, self.top_corner[2]),
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -151,6 +172,9 @@ def _check_in_mold(mold: Mold, label: str, box: _Box, stroke: float, slack: floa
         raise ValueError(f"{label} lies entirely outside the mold outline: it holds no material")
     lower, upper, gap = lower[inside], upper[inside], (upper - lower)[inside]
     bottom, top = box.origin[2], box.top_corner[2]
+    if isinstance(box, Stack) and box.draped:
+        _check_draped(label, box, lower, upper, stroke, slack)
+        return
     narrowest = int(np.argmin(gap))
     at = f"(x, y) = ({points[0][inside][narrowest]:.6g}, {points[1][inside][narrowest]:.6g}) m"
     if fills:
@@ -180,11 +204,44 @@ def _check_in_mold(mold: Mold, label: str, box: _Box, stroke: float, slack: floa
         )
 
 
-def _check_disjoint(labelled: Sequence[tuple[str, _Box]], slack: float) -> None:
+def _check_draped(label, stack, lower, upper, stroke, slack) -> None:
+    """A draped stack's offset and thickness against the gap over its footprint."""
+    _bottom, top = stack.z_range(lower)
+    if stack.origin[2] < -slack:
+        raise ValueError(
+            f"{label}.origin[2] = {stack.origin[2]!r} m is outside the allowed range [0, inf) m: "
+            "a draped stack's origin[2] is its distance above the lower mold"
+        )
+    room = float(np.min(upper - lower)) - stack.origin[2]
+    if np.any(top > upper + slack):
+        raise ValueError(
+            f"{label}.size[2] = {stack.size[2]!r} m is outside the allowed range "
+            f"(0, {room:.6g}] m: the draped stack is thicker than the gap above its offset "
+            f"(stroke {stroke:g} m)"
+        )
+
+
+def _z_span(mold: Mold, box: _Box) -> tuple[float, float]:
+    """Lowest and highest z (m) of a box's material (a draped stack's over its footprint)."""
+    if not (isinstance(box, Stack) and box.draped):
+        return box.origin[2], box.top_corner[2]
+    points = footprint_points(mold, box.origin[:2], box.top_corner[:2])
+    bottom, top = box.z_range(mold.lower_at(*points))
+    return float(bottom.min()), float(top.max())
+
+
+def _check_disjoint(labelled: Sequence[tuple[str, _Box]], slack: float, mold=None) -> None:
     for later, (label, box) in enumerate(labelled):
         for other_label, other in labelled[:later]:
-            low = np.maximum(box.origin, other.origin)
-            high = np.minimum(box.top_corner, other.top_corner)
+            both_draped = all(isinstance(b, Stack) and b.draped for b in (box, other))
+            if mold is None or both_draped:  # draped stacks: offsets from the same surface
+                spans = [(b.origin[2], b.top_corner[2]) for b in (box, other)]
+            else:
+                spans = [_z_span(mold, b) for b in (box, other)]
+            low = np.maximum([*box.origin[:2], spans[0][0]], [*other.origin[:2], spans[1][0]])
+            high = np.minimum(
+                [*box.top_corner[:2], spans[0][1]], [*other.top_corner[:2], spans[1][1]]
+            )
             if np.all(high - low > slack):
                 span = ", ".join(
                     f"{axis} in [{a:.6g}, {b:.6g}]"
@@ -208,11 +265,12 @@ def check_charges(
     """``ValueError`` naming the field, its value and the allowed range if a stack or insert
     lies outside the mold's bounding box, a plain stack or an insert lies outside the
     outline, is thicker than the gap at ``stroke`` (m) or lies outside the cavity, a
-    ``fills_cavity`` stack holds no material, or two boxes overlap (touching is fine)."""
+    ``fills_cavity`` stack holds no material, or two boxes overlap (touching is fine; a
+    draped stack counts with the z range of its material over its footprint)."""
     stroke = stroke_value(stroke)
     slack = _TOLERANCE * _largest_extent(mold)
     labelled = [(f"stacks[{i}]", stack) for i, stack in enumerate(stacks)]
     labelled += [(f"inserts[{i}]", insert) for i, insert in enumerate(inserts)]
     for label, box in labelled:
         _check_in_mold(mold, label, box, stroke, slack)
-    _check_disjoint(labelled, slack)
+    _check_disjoint(labelled, slack, mold)

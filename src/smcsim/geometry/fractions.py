@@ -208,7 +208,8 @@ def stack_fractions(
 ) -> np.ndarray:
     """Volume fraction (len(stacks), nx, ny, nz) of every cell filled by each stack placed at
     ``stroke`` (m): per column the length of ``[max(z_l, z_0), min(z_u, z_0 + l_z)]`` in the
-    cell, where the column lies in the stack's footprint."""
+    cell, where the column lies in the stack's footprint (``z_0 = z_l + origin[2]`` for a
+    draped stack)."""
     stroke, samples = stroke_value(stroke), sample_count("samples", samples)
     z_edges = grid.face_coordinates(2)
     bottom, top = z_edges[:-1], z_edges[1:]
@@ -218,7 +219,8 @@ def stack_fractions(
             lower, upper = _columns(mold, grid, stroke, x[:, None], y[None, :])
             for index, stack in enumerate(stacks):
                 covered = _in_footprint(stack, x[:, None], y[None, :])
-                low = np.maximum(lower, stack.origin[2])
-                high = np.where(covered, np.minimum(upper, stack.top_corner[2]), low)
+                stack_bottom, stack_top = stack.z_range(lower)
+                low = np.maximum(lower, stack_bottom)
+                high = np.where(covered, np.minimum(upper, stack_top), low)
                 filled[index] += _open_length(low, high, bottom, top)
     return np.clip(filled / (samples**2 * grid.spacing[2]), 0.0, 1.0)

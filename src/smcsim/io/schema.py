@@ -414,11 +414,14 @@ MoldShape = Annotated[FlatMoldConfig | RibbedPlateConfig | DomeConfig, Field(dis
 
 
 class StackConfig(_Frozen):
-    """A rectangular stack: lower corner ``origin`` and ``size`` in m, ``temperature`` K."""
+    """A rectangular stack: lower corner ``origin`` and ``size`` in m, ``temperature`` K;
+    ``draped = true`` lays it on the lower mold (``origin[2]`` its distance above the lower
+    mold, ``size[2]`` its thickness; for curved molds)."""
 
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
     size: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.05, 0.05, 0.005)
     temperature: PositiveFloat = 298.15
+    draped: bool = False
 
 
 class GridConfig(_Frozen):

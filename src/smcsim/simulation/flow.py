@@ -123,13 +123,14 @@ def _mold(case: CavityFlowCase) -> Mold:
 
 def _opened(mold: Mold, stacks: list[Stack]) -> Mold:
     """A mold given by its final shape (ribbed plate, dome) with its upper half raised (or
-    lowered) so that it touches the highest point of the stacks at stroke 0: the press
-    starts open by the stacks' excess thickness."""
+    lowered) so that it touches the highest point of the stacks at stroke 0 (of a draped
+    stack, the top of its material over its footprint): the press starts open by the
+    stacks' excess thickness."""
     clearance = np.inf
     for stack in stacks:
-        (x0, y0, z0), (lx, ly, lz) = stack.origin, stack.size
-        x, y = footprint_points(mold, (x0, y0), (x0 + lx, y0 + ly))
-        clearance = min(clearance, float(np.min(mold.upper_at(x, y) - (z0 + lz))))
+        x, y = footprint_points(mold, stack.origin[:2], stack.top_corner[:2])
+        _bottom, top = stack.z_range(mold.lower_at(x, y))
+        clearance = min(clearance, float(np.min(mold.upper_at(x, y) - top)))
     if clearance == 0.0:
         return mold
     return from_arrays(
