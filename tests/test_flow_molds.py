@@ -1,4 +1,4 @@
-"""The ribbed mold from case file to results folder: ``ribbed_plate`` (three ribs of
+"""The curved molds from case file to results folder: ``ribbed_plate`` (three ribs of
 different width and draft filled from a central stack)."""
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ def final_state(model, result, out):
     """SMC volume (m^3) and mass (kg) per cell (nx, ny, nz) and the layout at the end of a
     run, from the last VTU file (written on the open cells of that layout)."""
     grid = model.grid
-    stroke = model.initial_gap - result.column("gap_m")[-1]
+    stroke = model.initial_gap - result.summary["final_gap_m"]
     z_lower, z_upper = model.solver.bounds(stroke)
     layout = Layout.build(
         grid.spacing, grid.face_coordinates(2), z_lower, z_upper, np.zeros(grid.shape, bool)
@@ -129,3 +129,68 @@ def test_ribbed_plate_default_grid(tmp_path):
     fills = run_ribbed_plate(tmp_path, {})
     assert np.all(fills > 0.02)
     assert fills[1] > 0.25
+
+
+# --------------------------------------------------------------------------------------
+# double curved dome, split stacks
+
+DOME_STACKS = 2 * 0.03 * 0.08 * 0.0053
+
+
+def run_dome(tmp_path, overrides):
+    case = load_case("dome_split", {"run.output_interval": 10.0, **overrides})
+    result = run_flow_case(case, tmp_path)
+    model = build_flow_model(case)
+    assert result.summary["error"] is None
+    volume, mass, layout = final_state(model, result, tmp_path)
+    check_conservation(case, result, volume, mass, DOME_STACKS)
+    mesh = meshio.read(sorted((tmp_path / "fields").glob("*.vtu"))[-1])
+    charge = np.zeros((2, *model.grid.shape))
+    for k in range(2):
+        charge[k][layout.is_open] = mesh.cell_data[f"charge_{k}"][0]
+    return case, model, result, volume, layout, charge
+
+
+def test_dome_split_fills_the_dome_with_a_knit_line_in_the_middle(tmp_path):
+    """Reduced grid (4 x 3.9 x 0.97 mm, about 10 s): the two draped stacks climb the flanks
+    and fill the dome; the press stops when the cavity is full (the stacks' 25.4 cm^3 fill
+    the 2 mm cavity at 2.255 mm), the mass is conserved, the fill is mirror symmetric in x
+    and y, and the material of each stack stays on its side: the knit line (where the
+    stacks' fractions cross 1/2) lies at x = 60 mm within one cell in every row."""
+    case, model, result, volume, layout, charge = run_dome(
+        tmp_path, {"grid.spacing": [4e-3, 4e-3, 1e-3]}
+    )
+    assert result.summary["fill_time_s"] is not None
+    footprint = case.mold.length * case.mold.width
+    assert DOME_STACKS / footprint < result.column("gap_m")[-1] < 1.02 * DOME_STACKS / footprint
+    assert volume.sum() == pytest.approx(layout.volume.sum(), rel=1e-6)  # no air left
+    thickness = volume.sum(axis=2)
+    scale = thickness.max()
+    np.testing.assert_allclose(thickness, thickness[::-1], atol=1e-6 * scale)
+    np.testing.assert_allclose(thickness, thickness[:, ::-1], atol=1e-6 * scale)
+    has = volume > 0
+    np.testing.assert_allclose(charge.sum(axis=0)[has], 1.0, atol=1e-9)
+    x = model.grid.cell_centers(0)
+    mass_0 = (charge[0] * volume).sum(axis=2)  # column sums of stack 0's SMC
+    share = mass_0 / np.maximum(thickness, 1e-300)
+    dx = model.grid.spacing[0]
+    for row in share.T:
+        crossing = x[np.argmax(row < 0.5)]
+        assert abs(crossing - dx / 2 - 0.06) <= dx + 1e-9
+    assert np.all(share[x < 0.06 - dx] > 0.5) and np.all(share[x > 0.06 + dx] < 0.5)
+    assert result.column("force_N").max() > case.press.max_force  # the controller acted
+
+
+@pytest.mark.slow
+def test_dome_split_default_grid(tmp_path):
+    """The built-in grid (2 x 2 x 0.5 mm, 4 cells across the final gap, about 2 minutes)."""
+    case, model, result, volume, _layout, charge = run_dome(tmp_path, {})
+    assert result.summary["fill_time_s"] is not None or result.column("gap_m")[-1] == (
+        pytest.approx(case.run.final_gap)
+    )
+    thickness = volume.sum(axis=2)
+    np.testing.assert_allclose(thickness, thickness[::-1], atol=1e-6 * thickness.max())
+    x = model.grid.cell_centers(0)
+    share = (charge[0] * volume).sum(axis=2) / np.maximum(thickness, 1e-300)
+    dx = model.grid.spacing[0]
+    assert np.all(share[x < 0.06 - dx] > 0.5) and np.all(share[x > 0.06 + dx] < 0.5)

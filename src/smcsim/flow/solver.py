@@ -60,7 +60,9 @@ class FlowState:
     (nx, ny, nz) the SMC volume ``smc_volume`` m^3 and ``mass`` kg, ``fluid`` bool and
     ``temperature`` K; ``last_step`` the previous step in s (sets the rate at which an
     overfilled cell is emptied), ``outflow_volume`` m^3 and ``outflow_mass`` kg that left
-    through open sides."""
+    through open sides; ``charge`` (n_stacks, nx, ny, nz) kg, optional, the SMC mass that
+    came from each stack (a tracer moved with the mass: it sums to ``mass``; knit lines
+    lie where the stacks' material meets)."""
 
     time: float
     stroke: float
@@ -71,6 +73,24 @@ class FlowState:
     last_step: float
     outflow_volume: float = 0.0
     outflow_mass: float = 0.0
+    charge: np.ndarray | None = None
+
+    def extensive(self) -> np.ndarray:
+        """The transported extensive quantities per cell (n, nx, ny, nz): mass kg, energy
+        K kg (mass times temperature), then the ``charge`` masses kg."""
+        rows = [self.mass, self.mass * self.temperature]
+        if self.charge is not None:
+            rows.extend(self.charge)
+        return np.stack(rows)
+
+    def charge_fractions(self) -> np.ndarray | None:
+        """Fraction (n_stacks, nx, ny, nz) of each cell's SMC that came from each stack
+        (0 where there is no SMC), or ``None`` without a ``charge`` tracer."""
+        if self.charge is None:
+            return None
+        return np.divide(
+            self.charge, self.mass, out=np.zeros(self.charge.shape), where=self.mass > 0
+        )
 
     def density(self) -> np.ndarray:
         """Density of the SMC in each cell (nx, ny, nz) kg/m^3 (0 where there is none)."""
@@ -333,7 +353,7 @@ class FlowSolver:
         """Move SMC with the solved velocities for ``dt`` s, then the mold by ``speed dt``."""
         layout = solution.layout
         volume = state.smc_volume.copy()
-        extras = np.stack([state.mass, state.mass * state.temperature])  # kg, K kg
+        extras = state.extensive()  # kg, K kg, kg per stack
         specific = np.divide(
             extras, volume, out=np.zeros(extras.shape), where=volume > 0
         )  # per m^3 of SMC: density, density * temperature
@@ -361,7 +381,7 @@ class FlowSolver:
         volume, extras, fluid, geometry = self._settled(
             volume, extras, state.fluid, stroke, inflows
         )
-        mass, heat = extras
+        mass, heat = extras[:2]
         temperature = np.divide(
             heat, mass, out=np.full(mass.shape, self.mold_temperature), where=mass > 0
         )
@@ -381,12 +401,13 @@ class FlowSolver:
             last_step=dt,
             outflow_volume=state.outflow_volume + lost[0],
             outflow_mass=state.outflow_mass + lost[1],
+            charge=None if state.charge is None else extras[2:],
         )
 
     def settle(self, state: FlowState) -> FlowState:
         """``state`` with its SMC moved into the open cells of the cavity at its stroke and
         every full cell marked fluid (for an initial state from stacks)."""
-        extras = np.stack([state.mass, state.mass * state.temperature])
+        extras = state.extensive()
         volume, extras, fluid, _ = self._settled(
             state.smc_volume, extras, state.fluid, state.stroke, None
         )
@@ -395,8 +416,9 @@ class FlowSolver:
             where=extras[0] > 0,
         )  # fmt: skip
         return replace(
-            state, smc_volume=volume, mass=extras[0], fluid=fluid, temperature=temperature
-        )
+            state, smc_volume=volume, mass=extras[0], fluid=fluid, temperature=temperature,
+            charge=None if state.charge is None else extras[2:],
+        )  # fmt: skip
 
     def _settled(self, volume, extras, fluid, stroke, inflows):
         """Hand the SMC of cells the mold has closed or merged to the open cell of their

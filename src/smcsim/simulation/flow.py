@@ -193,6 +193,7 @@ def build_flow_model(case: CavityFlowCase) -> FlowModel:
         time=0.0, stroke=0.0, smc_volume=volume, mass=case.material.density * volume,
         fluid=np.zeros(grid.shape, dtype=bool), temperature=temperature,
         last_step=case.run.max_step,
+        charge=case.material.density * fractions * grid.cell_volume,
     )  # fmt: skip
     state = solver.settle(state)
     return FlowModel(case, mold, grid, solver, state, press, initial_gap)
@@ -231,8 +232,19 @@ def _sensor_pressures(model: FlowModel, solution: FlowSolution) -> list[float]:
     return values
 
 
-def _write_fields(model: FlowModel, solution: FlowSolution, state: FlowState, out: Path, index):
-    layout = solution.layout
+AIR_TOLERANCE = 1e-9
+"""An incompressible charge in a closed mold stops the press once the air left in the
+cavity is below this fraction of its volume; the last step closes the mold only as far as
+the charge fills it (a longer step would overfill the cells the mold closes)."""
+
+
+def _write_fields(
+    model: FlowModel, solution: FlowSolution, state: FlowState, out: Path, index, layout=None
+):
+    """Write the VTU and the top-view PNG of ``state`` with the fields of ``solution``;
+    ``layout`` (default: the solution's) gives the open cells, the fill and the fluid
+    cells (the state's own layout when ``solution`` is the last step's flow into it)."""
+    layout = solution.layout if layout is None else layout
     fields = solution.cell_fields()
     fill = np.divide(
         state.smc_volume, layout.volume, out=np.zeros(layout.shape), where=layout.volume > 0
@@ -247,6 +259,10 @@ def _write_fields(model: FlowModel, solution: FlowSolution, state: FlowState, ou
         "viscosity_Pa_s": fields["viscosity"],
         "shear_rate_1_s": fields["shear_rate"],
     }
+    fractions = state.charge_fractions()
+    if fractions is not None and len(fractions) > 1:
+        for k, fraction in enumerate(fractions):
+            cell_data[f"charge_{k}"] = fraction
     path = out / "fields" / f"fields_{index:05d}.vtu"
     write_grid_vtu(
         path, model.grid.origin, model.grid.spacing, model.grid.shape, cell_data,
@@ -294,6 +310,7 @@ def _checkpoint(out: Path, state: FlowState, position: _Position, case: CavityFl
         "mass": state.mass,
         "fluid": state.fluid,
         "temperature": state.temperature,
+        **({} if state.charge is None else {"charge": state.charge}),
         "history": np.array(position.rows, dtype=float).reshape(
             len(position.rows), len(HISTORY_COLUMNS) + len(case.sensors)
         ),
@@ -316,7 +333,7 @@ def _restore(out: Path) -> tuple[FlowState, _Position]:
         time=s["time"], stroke=s["stroke"], smc_volume=a["smc_volume"],
         mass=a["mass"], fluid=a["fluid"].astype(bool), temperature=a["temperature"],
         last_step=s["last_step"], outflow_volume=s["outflow_volume"],
-        outflow_mass=s["outflow_mass"],
+        outflow_mass=s["outflow_mass"], charge=a.get("charge"),
     )  # fmt: skip
     press_state = ControllerState(
         step=int(s["press_step"]), time=s["press_time"],
@@ -385,16 +402,26 @@ def _run_flow_case(case, out: Path, restart: bool, progress) -> FlowRun:
             cap = min(cap, run.end_time - state.time)
         if run.final_gap is not None and p.speed > 0:
             cap = min(cap, (gap - run.final_gap) / p.speed)
+        if stops_when_full:
+            layout = solver.layout(state)
+            cavity = float(layout.volume.sum())
+            air = cavity - float(state.smc_volume.sum())
+            closing = p.speed * float(np.count_nonzero(layout.first >= 0)) * solver.cell_area
+            if closing > 0 and air > AIR_TOLERANCE * cavity:  # close no further than full
+                cap = min(cap, air / closing)
+            full = np.all(layout.fluid[layout.is_open]) or air <= AIR_TOLERANCE * cavity
+            if full:  # a full cavity stops the press
+                fill_time = state.time if fill_time is None else fill_time
+                if solution is not None:  # the full state, with the last step's flow
+                    path = _write_fields(model, solution, state, out, p.output_index, layout)
+                    pvd.add(state.time, path)
+                    p.output_index += 1
+                break
         upcoming = p.next_output
         if upcoming <= state.time + 1e-12:  # this state is written below: aim at the next
             upcoming = p.next_output + run.output_interval
         cap = max(min(cap, upcoming - state.time), 1e-9 * run.output_interval)
         dt = min(p.dt_guess, cap)
-        if stops_when_full:
-            layout = solver.layout(state)
-            if np.all(layout.fluid[layout.is_open]):  # a full cavity stops the press
-                fill_time = state.time if fill_time is None else fill_time
-                break
         try:
             solution = solver.solve(state, p.speed, dt)
             stable = solver.stable_step(solution, p.speed, run.front_fraction)
