@@ -311,6 +311,36 @@ def test_fiber_viscosity_tensor_gives_the_fiber_term_of_eq_4_49():
     assert system.dissipation(u) == pytest.approx(force * SPEED, rel=1e-9)
 
 
+def test_coupling_hooks_of_a_solve_body_force_and_fiber_viscosity():
+    """The per-step hooks of ``FlowSolver.solve`` (bundles' forces, macroscopic fiber
+    viscosity). A uniform body force f_x = -1e6 N/m^3 towards the closed end with the press
+    at rest is balanced by the hydrostatic pressure p = f_x (x - X) (exact on the staggered
+    grid, the free front at X carrying p = 0) and no flow; a fiber viscosity passed to the
+    solve changes the force exactly as passed to ``assemble`` directly."""
+    solver, state = channel_solver(20, 4, friction_law("free_slip"))
+    body = np.zeros((*state.smc_volume.shape, 3))
+    body[..., 0] = -1.0e6
+    solution = solver.solve(state, 0.0, body_force=body)
+    layout = solution.layout
+    x = (np.nonzero(layout.fluid)[0] + 0.5) * solver.spacing[0]
+    front = 0.05
+    np.testing.assert_allclose(solution.p, -1.0e6 * (x - front), rtol=1e-7)
+    assert np.abs(solution.u).max() < 1e-9 * 1.0e6 * front**2 / ETA
+    still = solver.solve(state, 0.0)
+    assert np.abs(still.p).max() < 1e-6 and np.abs(still.u).max() < 1e-12
+    plain = solver.solve(state, SPEED)
+    fiber = np.zeros((*state.smc_volume.shape, 6, 6))
+    fiber[..., 0, 0] = fiber[..., 2, 2] = 0.5 * ETA  # stiffer in xx and zz stretching
+    fiber[..., 0, 2] = fiber[..., 2, 0] = -0.5 * ETA  # zero on the volumetric rate
+    stiff = solver.solve(state, SPEED, fiber_viscosity=fiber)
+    direct = assemble(
+        stiff.layout, stiff.viscosity, wall_speed=SPEED, fiber_viscosity=fiber
+    )  # fmt: skip
+    u, p, _, _ = solve(direct, method="direct")
+    assert stiff.force == pytest.approx(direct.upper_mold_force(u, p), rel=1e-6)
+    assert stiff.force == pytest.approx(plain.force * 1.5, rel=1e-6)  # 4 eta -> 6 eta
+
+
 def test_indefinite_viscosity_tensor_is_rejected():
     from smcsim.flow.stokes import fiber_viscosity_matrix
 

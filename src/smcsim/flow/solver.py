@@ -229,12 +229,26 @@ class FlowSolver:
             self.spacing, self.z_edges, z_lower, z_upper, state.fluid, self.open_sides
         )
 
-    def solve(self, state: FlowState, speed: float, dt: float | None = None) -> FlowSolution:
+    def solve(
+        self,
+        state: FlowState,
+        speed: float,
+        dt: float | None = None,
+        *,
+        body_force: np.ndarray | None = None,
+        fiber_viscosity: np.ndarray | None = None,
+    ) -> FlowSolution:
         """Momentum solve at ``state`` with the upper mold closing at ``speed`` m/s.
 
         ``dt`` s is the step the solution will be advanced with; a compressible SMC needs
         it (backward Euler of the equation of state: ``B u - (V / (K dt)) q = ...``), an
-        incompressible one ignores it."""
+        incompressible one ignores it. The coupling hooks for this step:
+        ``body_force`` (nx, ny, nz, 3) N/m^3 (default: the solver's ``body_force``; the
+        bundles' reaction forces of the two-way coupled DBS) and ``fiber_viscosity``
+        (nx, ny, nz, 6, 6) Pa s, the Mandel matrix of the fiber part of the viscosity
+        tensor per cell (:func:`smcsim.flow.stokes.fiber_viscosity_matrix`; the
+        macroscopic orientation model's anisotropic viscosity)."""
+        body_force = self.body_force if body_force is None else body_force
         layout = self.layout(state)
         nx, ny, _ = layout.shape
         compressibility = eos_pressure = outflow = None
@@ -265,8 +279,9 @@ class FlowSolver:
             eta = np.broadcast_to(eta, layout.shape)
             system = assemble(
                 layout, eta, wall_speed=speed, slip_top=slip, slip_bottom=slip,
-                slip_side=side, body_force=self.body_force, outflow=outflow,
+                slip_side=side, body_force=body_force, outflow=outflow,
                 compressibility=compressibility, eos_pressure=eos_pressure,
+                fiber_viscosity=fiber_viscosity,
             )  # fmt: skip
             u_new, p, report, self._preconditioner = solve(
                 system, method=self.method, rtol=self.rtol, initial=guess,
