@@ -144,6 +144,7 @@ def run_dome(tmp_path, overrides):
     assert result.summary["error"] is None
     volume, mass, layout = final_state(model, result, tmp_path)
     check_conservation(case, result, volume, mass, DOME_STACKS)
+    assert len(list((tmp_path / "plots").glob("charge_*.png"))) >= 2  # origin top views
     mesh = meshio.read(sorted((tmp_path / "fields").glob("*.vtu"))[-1])
     charge = np.zeros((2, *model.grid.shape))
     for k in range(2):

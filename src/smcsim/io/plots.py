@@ -17,6 +17,7 @@ from smcsim.io.writers import atomic_write_bytes
 __all__ = [
     "plot_bundle_history",
     "plot_bundles_top_view",
+    "plot_charge_top_view",
     "plot_fill_top_view",
     "plot_orientation_comparison",
     "plot_orientation_history",
@@ -180,6 +181,43 @@ def plot_fill_top_view(
         vmin=0.0, interpolation="nearest",
     )  # fmt: skip
     figure.colorbar(image, ax=axes, label="SMC thickness (mm)")
+    axes.set(xlabel="x (mm)", ylabel="y (mm)", title=title)
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def plot_charge_top_view(
+    path: str | Path, origin, spacing, charge: np.ndarray, *, title: str
+) -> Path:
+    """Top view of where each stack's SMC went: ``charge`` (n_stacks, nx, ny) kg of SMC
+    per column from each stack (n_stacks >= 2). Two stacks: the fraction of the column's
+    SMC from the first (a knit line is where it crosses 1/2); more: the stack that holds
+    most of the column. Columns without SMC stay blank."""
+    charge = np.asarray(charge, dtype=float)
+    total = charge.sum(axis=0)
+    empty = total <= 0
+    x0, y0 = origin[0], origin[1]
+    _, nx, ny = charge.shape
+    extent = [x0 * 1e3, (x0 + nx * spacing[0]) * 1e3, y0 * 1e3, (y0 + ny * spacing[1]) * 1e3]
+    figure, axes = plt.subplots(figsize=(6.0, 4.2))
+    if charge.shape[0] == 2:
+        share = np.ma.masked_where(empty, charge[0] / np.where(empty, 1.0, total))
+        image = axes.imshow(
+            share.T, origin="lower", extent=extent, cmap="coolwarm_r", aspect="equal",
+            vmin=0.0, vmax=1.0, interpolation="nearest",
+        )  # fmt: skip
+        figure.colorbar(image, ax=axes, label="share of stack 0 (stack 1: the rest)")
+        axes.contour(
+            share.filled(np.nan).T, levels=[0.5], colors="k", linewidths=1.0, origin="lower",
+            extent=extent,
+        )  # fmt: skip
+    else:
+        dominant = np.ma.masked_where(empty, np.argmax(charge, axis=0))
+        image = axes.imshow(
+            dominant.T, origin="lower", extent=extent, cmap="tab10", aspect="equal",
+            vmin=-0.5, vmax=9.5, interpolation="nearest",
+        )  # fmt: skip
+        figure.colorbar(image, ax=axes, label="stack holding most of the column")
     axes.set(xlabel="x (mm)", ylabel="y (mm)", title=title)
     figure.tight_layout()
     return _save(figure, path)

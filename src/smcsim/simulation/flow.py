@@ -51,7 +51,7 @@ from smcsim.io.checkpoint import (
     save_checkpoint,
 )
 from smcsim.io.fields import PvdCollection, write_grid_vtu
-from smcsim.io.plots import plot_fill_top_view, plot_press_history
+from smcsim.io.plots import plot_charge_top_view, plot_fill_top_view, plot_press_history
 from smcsim.io.schema import CavityFlowCase
 from smcsim.io.writers import write_csv, write_json
 from smcsim.press import ControllerState, Press
@@ -269,6 +269,12 @@ def _write_fields(
         active=layout.is_open,
     )  # fmt: skip
     thickness = state.smc_volume.sum(axis=2) / (model.grid.spacing[0] * model.grid.spacing[1])
+    if fractions is not None and len(fractions) > 1:
+        plot_charge_top_view(
+            out / "plots" / f"charge_{index:05d}.png", model.grid.origin, model.grid.spacing,
+            state.charge.sum(axis=3),
+            title=f"{model.case.name}: origin of the SMC at t = {state.time:.3f} s",
+        )  # fmt: skip
     plot_fill_top_view(
         out / "plots" / f"fill_{index:05d}.png", model.grid.origin, model.grid.spacing,
         thickness, title=f"{model.case.name}: SMC thickness at t = {state.time:.3f} s",
