@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from smcsim.cli import app
-from smcsim.io.schema import builtin_case_names, load_case
+from smcsim.io.schema import builtin_case_names, load_case, parse_case
 from smcsim.simulation.flow import build_flow_model, run_flow_case
 
 FLOW_CASES = [name for name in builtin_case_names() if load_case(name).solver == "flow"]
@@ -102,6 +102,33 @@ def test_restart_reproduces_the_uninterrupted_run(tmp_path):
     assert pvd.count("<DataSet") == (tmp_path / "reference" / "fields.pvd").read_text().count(
         "<DataSet"
     )
+
+
+def test_restart_keeps_the_charge_tracer(tmp_path):
+    """Two stacks at the ends of a closed box squeezed together: the stacks' shares
+    (``charge_k``) in the last VTU file of a restarted run equal the uninterrupted run's;
+    they add up to 1 wherever there is SMC."""
+    case = load_case(_write_small_case(tmp_path))
+    data = case.model_dump()
+    data["mold"]["kind"] = "flat_box"
+    data["charge"] = [
+        {"origin": [0.0, 0.0, 0.0], "size": [0.02, 0.02, 0.004]},
+        {"origin": [0.08, 0.0, 0.0], "size": [0.02, 0.02, 0.004]},
+    ]
+    data["run"].update(final_gap=0.0025, checkpoint_interval=10, output_interval=100.0)
+    two = parse_case(data)
+    run_flow_case(two, tmp_path / "reference")
+    stopped = two.model_copy(update={"run": two.run.model_copy(update={"max_steps": 15})})
+    run_flow_case(stopped, tmp_path / "restarted")
+    run_flow_case(two, tmp_path / "restarted", restart=True)
+    shares = []
+    for folder in ("reference", "restarted"):
+        mesh = meshio.read(sorted((tmp_path / folder / "fields").glob("*.vtu"))[-1])
+        shares.append([mesh.cell_data[f"charge_{k}"][0] for k in range(2)])
+    np.testing.assert_allclose(shares[1], shares[0], atol=1e-6)
+    total = shares[0][0] + shares[0][1]
+    np.testing.assert_allclose(total[total > 0], 1.0, atol=1e-9)
+    assert 0.0 < shares[0][0].max() and shares[0][1].max() > 0.0
 
 
 def test_run_command_prints_the_summary(tmp_path):

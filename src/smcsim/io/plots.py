@@ -207,10 +207,11 @@ def plot_charge_top_view(
             vmin=0.0, vmax=1.0, interpolation="nearest",
         )  # fmt: skip
         figure.colorbar(image, ax=axes, label="share of stack 0 (stack 1: the rest)")
-        axes.contour(
-            share.filled(np.nan).T, levels=[0.5], colors="k", linewidths=1.0, origin="lower",
-            extent=extent,
-        )  # fmt: skip
+        if min(nx, ny) >= 2 and share.min() < 0.5 < share.max():  # the knit line
+            axes.contour(
+                share.filled(np.nan).T, levels=[0.5], colors="k", linewidths=1.0,
+                origin="lower", extent=extent,
+            )  # fmt: skip
     else:
         dominant = np.ma.masked_where(empty, np.argmax(charge, axis=0))
         image = axes.imshow(
