@@ -390,3 +390,33 @@ def test_a_full_front_cell_waits_while_it_would_be_loose():
     candidates[3, :, 1] = True
     fluid = _supported(kept, candidates, layout.is_open)
     assert fluid[3, :, 1:3].all() and fluid.sum() == kept.sum() + 4
+
+
+def stepped_system(slip_mold, slip_side):
+    """A 6 x 2 x 6 channel open on all four sides whose lower mold steps up by two cells
+    at x = 3 mm (the only closed cells are the step's), full of SMC."""
+    spacing = (1.0e-3, 1.0e-3, 0.5e-3)
+    nx, ny, nz = 6, 2, 6
+    z_lower = np.where(np.arange(nx)[:, None] < 3, 0.0, 1.0e-3) * np.ones((1, ny))
+    layout = Layout.build(
+        spacing, np.arange(nz + 1) * spacing[2], z_lower, np.full((nx, ny), nz * spacing[2]),
+        np.ones((nx, ny, nz), dtype=bool), open_sides=frozenset({"x-", "x+", "y-", "y+"}),
+    )  # fmt: skip
+    return assemble(
+        layout, np.full(layout.shape, ETA), wall_speed=SPEED, slip_top=slip_mold,
+        slip_bottom=slip_mold, slip_side=slip_side,
+    )  # fmt: skip
+
+
+def test_mold_stair_faces_take_the_mold_friction():
+    """The vertical faces of a stepped lower mold are mold surface: they carry the mold's
+    slip coefficient whatever the side walls' (here there are no side walls), and with
+    free-slip molds no friction at all."""
+    lam = 3.0e6
+    free_sides = stepped_system(lam, 0.0).A
+    sticky_sides = stepped_system(lam, lam).A
+    assert abs(free_sides - sticky_sides).max() == 0.0
+    frictionless = stepped_system(0.0, 0.0).A
+    riser = abs(free_sides - frictionless).max()
+    assert riser > 0.0
+    np.testing.assert_array_equal(stepped_system(0.0, lam).A.toarray(), frictionless.toarray())

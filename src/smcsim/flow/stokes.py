@@ -6,8 +6,10 @@ Creeping flow (thesis 4.1 - 4.9 without inertia, isotropic paste viscosity for n
 
 in the fluid cells, zero traction on the free surface (fluid / air), the moving upper
 mold (``w = -hdot``) and the lower mold (``w = 0``) as kinematic walls with a Navier
-friction traction ``tau = lambda u_slip`` on every mold surface, and zero normal velocity
-on the side walls. The discretisation is variational: the dissipation rate is the sum
+friction traction ``tau = lambda u_slip`` on every mold surface (the vertical stair faces of a
+curved mold included, with the slip coefficient of the mold they belong to), and zero
+normal velocity with the side walls' own slip coefficient on the side walls. The
+discretisation is variational: the dissipation rate is the sum
 
     Phi(u) = sum_cells 2 eta V (D_xx^2 + D_yy^2 + D_zz^2) + sum_edges eta V_e gamma_e^2
 
@@ -424,25 +426,28 @@ def _lateral_rows(rows, layout, eta, centre, slip_top, slip_bottom, slip_side, t
         ]
         _wall_rows(rows, u, half, eta_wall, lam, wall_area, cells, plane)
 
-    # side walls of the lateral component (neighbours across the other lateral axis)
+    # side walls of the lateral component (neighbours across the other lateral axis); a
+    # closed neighbour cell in an open column is a stair face of a mold surface and takes
+    # that mold's slip coefficient (of the fluid cell's column), others the side walls'
     open_pad2 = _pad(_pad(is_open, 0, False), 1, False)
     fluid_pad2 = _pad(_pad(fluid, 0, False), 1, False)
+    first_pad2, last_pad2 = (_pad(_pad(level, 0, -1), 1, -1) for level in (first, last))
+    s_top_pad, s_bottom_pad = (_pad(slip, 0, 0.0) for slip in (s_top, s_bottom))
     for step in (-1, 1):
-        closed = [~open_pad2[side, j + 1 + step, k] for side in (i, i + 1)]
-        adjacent = [fluid_pad2[side, j + 1, k] for side in (i, i + 1)]
-        count = (closed[0] & adjacent[0]).astype(float) + (closed[1] & adjacent[1])
         edge = _outlet_mask(layout, transpose, j, step)
-        count = np.where(edge, 0.0, count)
-        walls = [closed[0] & adjacent[0], closed[1] & adjacent[1]]
-        eta_wall = np.where(
-            count > 0,
-            (walls[0] * eta_pad[i, j, k] + walls[1] * eta_pad[i + 1, j, k]) / np.maximum(count, 1),
-            0.0,
-        )
-        wall_area = dx * area[i, j, k] / dy * count / 2.0
-        _wall_rows(rows, u, np.full(u.size, 0.5 * dy), eta_wall, slip_side, wall_area, [], 0)
+        for side in (i, i + 1):  # the cells on both sides of face i in the padded arrays
+            wall = ~open_pad2[side, j + 1 + step, k] & fluid_pad2[side, j + 1, k] & ~edge
+            slip = _stair_slip(
+                first_pad2[side, j + 1 + step], last_pad2[side, j + 1 + step], k, k,
+                s_bottom_pad[side, j], s_top_pad[side, j], slip_side,
+            )  # fmt: skip
+            wall_area = np.where(wall, 0.5 * dx * area[i, j, k] / dy, 0.0)
+            _wall_rows(
+                rows, u, np.full(u.size, 0.5 * dy), eta_pad[side, j, k], slip, wall_area, [], 0
+            )
 
-    # side walls of w: the column on the other side of the lateral axis is closed
+    # side walls of w: the column on the other side of the lateral axis is closed (a stair
+    # face of a mold surface where that column is open, see above)
     iw, jw, kw = np.nonzero(w_index >= 0)
     ww = w_index[iw, jw, kw]
     for step in (-1, 1):
@@ -453,13 +458,29 @@ def _lateral_rows(rows, layout, eta, centre, slip_top, slip_bottom, slip_side, t
         side_name = ("y" if transpose else "x") + ("-" if step < 0 else "+")
         if side_name in layout.open_sides:
             closed &= inside
+        slip = _stair_slip(
+            np.where(inside, first[nb, jw], -1), last[nb, jw], kw - 1, kw,
+            s_bottom[iw, jw], s_top[iw, jw], slip_side,
+        )  # fmt: skip
         dzc = zc[iw, jw, kw] - zc[iw, jw, kw - 1]
         eta_wall = 0.5 * (e[iw, jw, kw - 1] + e[iw, jw, kw])
         wall_area = np.where(closed, dy * dzc, 0.0)
         cells = [pidx[iw, jw, kw - 1], pidx[iw, jw, kw]]
-        _wall_rows(
-            rows, ww, np.full(ww.size, 0.5 * dx), eta_wall, slip_side, wall_area, cells, plane
-        )
+        _wall_rows(rows, ww, np.full(ww.size, 0.5 * dx), eta_wall, slip, wall_area, cells, plane)
+
+
+def _stair_slip(first, last, k_low, k_high, slip_bottom, slip_top, slip_side):
+    """Slip coefficient (N s/m^3) of a wall face against closed neighbour cells at levels
+    ``k_low .. k_high`` of a neighbour column with open levels ``first .. last`` (-1: the
+    column is closed or outside the grid): a stair face of the lower mold (the levels lie
+    below ``first``) takes ``slip_bottom``, one of the upper mold (above ``last``)
+    ``slip_top``, of the fluid cell's column; any other closed cell is a side wall
+    (``slip_side``). Arrays broadcast."""
+    open_column = np.asarray(first) >= 0
+    lower = open_column & (np.asarray(k_high) < first)
+    upper = open_column & (np.asarray(k_low) > last)
+    side = np.broadcast_to(np.asarray(slip_side, dtype=float), np.shape(lower))
+    return np.where(lower, slip_bottom, np.where(upper, slip_top, side))
 
 
 def _outlet_mask(layout: Layout, transpose: bool, j: np.ndarray, step: int) -> np.ndarray:
