@@ -161,6 +161,13 @@ def test_dome_split_fills_the_dome_with_a_knit_line_in_the_middle(tmp_path):
     case, model, result, volume, layout, charge = run_dome(
         tmp_path, {"grid.spacing": [4e-3, 4e-3, 1e-3]}
     )
+    initial = model.solver.layout(model.initial)  # draped stacks fill whole open cells
+    (dx, dy, _), x, y = model.grid.spacing, model.grid.cell_centers(0), model.grid.cell_centers(1)
+    covered = ((x < 0.03 - dx / 2) | (x > 0.09 + dx / 2))[:, None] & (
+        (y > 0.007 + dy / 2) & (y < 0.087 - dy / 2)
+    )[None, :]
+    under = covered[..., None] & initial.is_open
+    assert under.sum() > 0 and initial.fluid[under].all()
     assert result.summary["fill_time_s"] is not None
     footprint = case.mold.length * case.mold.width
     assert DOME_STACKS / footprint < result.column("gap_m")[-1] < 1.02 * DOME_STACKS / footprint

@@ -209,15 +209,21 @@ def stack_fractions(
     """Volume fraction (len(stacks), nx, ny, nz) of every cell filled by each stack placed at
     ``stroke`` (m): per column the length of ``[max(z_l, z_0), min(z_u, z_0 + l_z)]`` in the
     cell, where the column lies in the stack's footprint (``z_0 = z_l + origin[2]`` for a
-    draped stack)."""
+    draped stack, with ``z_l``, ``z_u`` of the cell's centre: the cavity the flow solver
+    sees, so a draped stack that spans the gap fills its open cells exactly)."""
     stroke, samples = stroke_value(stroke), sample_count("samples", samples)
     z_edges = grid.face_coordinates(2)
     bottom, top = z_edges[:-1], z_edges[1:]
     filled = np.zeros((len(stacks), *grid.shape))
+    centres = _columns(mold, grid, stroke, grid.cell_centers(0)[:, None], grid.cell_centers(1))
     for x in _sub_centres(grid, 0, samples):
         for y in _sub_centres(grid, 1, samples):
-            lower, upper = _columns(mold, grid, stroke, x[:, None], y[None, :])
+            sampled = _columns(mold, grid, stroke, x[:, None], y[None, :])
             for index, stack in enumerate(stacks):
+                # a draped stack follows the cavity the flow solver sees (the column
+                # bounds at the cell centres), so it fills whole open cells where it
+                # spans the gap; a box is cut by the sub-sampled surfaces
+                lower, upper = centres if stack.draped else sampled
                 covered = _in_footprint(stack, x[:, None], y[None, :])
                 stack_bottom, stack_top = stack.z_range(lower)
                 low = np.maximum(lower, stack_bottom)
