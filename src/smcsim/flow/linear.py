@@ -3,7 +3,7 @@
 ``"krylov"`` (default): right-preconditioned GMRES on the diagonally scaled system with a
 block upper-triangular preconditioner
 
-    P = [A~  B^T]      A~^-1: one smoothed-aggregation AMG V-cycle per velocity component
+    P = [A~  B^T]      A~^-1: a two-level column preconditioner per velocity component
         [0   -S~]      S~^-1 = R^T (R (B Cz^-1 B^T + C) R^T)^-1 R + diag(1 / (V / eta + C))
 
 where ``Cz`` holds the vertical-column (tridiagonal) blocks of the through-thickness
@@ -13,11 +13,20 @@ Cahouet-Chabard-like Schur approximation: the first term is the thin-gap lubrica
 (Reynolds-like) response of the column pressures, the second the local viscous and
 compressible one; see :func:`_column_schur`). ``schur="full"`` uses AMG on the whole
 ``B Cz^-1 B^T + C`` instead (the prototype's choice; the reference in the benchmark).
-AMG strength threshold 0, symmetric Gauss-Seidel smoothing (:class:`Hierarchy`: pyamg's
-smoothed aggregation, set up in CSR with a cheaper spectral radius). ``"direct"``: sparse LU of
-the scaled system, for small grids and as the reference in tests.
 
-The hierarchies can be reused while the active set is unchanged (``Preconditioner``
+The velocity part (``velocity="columns"``, the default; :class:`ColumnTwoLevel`) uses the
+thin-gap anisotropy: each component block ``A_cc`` is dominated by its through-thickness
+coupling (1 / dz^2, 25 times the in-plane one at dz = dx / 5), so exact solves of its
+vertical-column tridiagonal blocks smooth everything but the error that is smooth along
+the columns, which a Galerkin coarse space of one function per column (the column's
+lubrication profile) removes exactly: a 2D problem as small as the number of columns
+(sparse LU). ``velocity="amg"``: one smoothed-aggregation AMG V-cycle per component
+(strength threshold 0, symmetric Gauss-Seidel smoothing; :class:`Hierarchy`: pyamg's
+smoothed aggregation, set up in CSR with a cheaper spectral radius), the earlier choice.
+``"direct"``: sparse LU of the scaled system, for small grids and as the reference in
+tests.
+
+The preconditioners can be reused while the active set is unchanged (``Preconditioner``
 objects are passed back in).
 """
 
@@ -33,10 +42,17 @@ import scipy.sparse.linalg as spla
 from pyamg import amg_core
 
 from smcsim._parallel import batch_threads
-from smcsim.flow.kernels import GRAM_SCHMIDT_THREADS, project, saddle_point_matrix, subtract
+from smcsim.flow.kernels import (
+    GRAM_SCHMIDT_THREADS,
+    project,
+    saddle_point_matrix,
+    subtract,
+    tridiagonal_factor,
+    tridiagonal_gather_solve,
+)
 from smcsim.flow.stokes import StokesSystem
 
-__all__ = ["FlowSolverError", "Preconditioner", "SolveReport", "solve"]
+__all__ = ["ColumnTwoLevel", "FlowSolverError", "Preconditioner", "SolveReport", "solve"]
 
 METHODS = ("krylov", "direct")
 VERTICAL_IN_PLANE_SHARE = 0.01
@@ -215,6 +231,136 @@ class Hierarchy:
         return x
 
 
+def column_structure(column: np.ndarray, level: np.ndarray):
+    """Group unknowns into vertical columns.
+
+    ``column`` (n,) the column id of each unknown, ``level`` (n,) its vertical position
+    (any increasing numbering, e.g. the grid index k). Returns ``(members, block,
+    local)``: ``members`` (n_blocks, m) int64 the unknowns of each column bottom to top,
+    then -1 (padding); ``block`` and ``local`` (n,) the column and row of each unknown."""
+    n = column.size
+    if n == 0:
+        return np.full((0, 0), -1, dtype=np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
+    order = np.lexsort((level, column))
+    starts = np.flatnonzero(np.r_[True, np.diff(column[order]) != 0])
+    sizes = np.diff(np.r_[starts, n])
+    position = np.arange(n) - np.repeat(starts, sizes)
+    block_of = np.repeat(np.arange(starts.size), sizes)
+    block = np.empty(n, dtype=np.int64)
+    block[order] = block_of
+    local = np.empty(n, dtype=np.int64)
+    local[order] = position
+    members = np.full((starts.size, int(sizes.max())), -1, dtype=np.int64)
+    members[block_of, position] = order
+    return members, block, local
+
+
+def column_tridiagonal(A: sp.spmatrix, block: np.ndarray, local: np.ndarray, shape: tuple):
+    """The tridiagonal part of the column blocks of ``A`` (n, n): the entries of ``A``
+    between unknowns of one column (:func:`column_structure`) at neighbouring rows (entries
+    further apart in a column are dropped). Returns ``(lower, diagonal, upper)``, each
+    ``shape`` = (n_blocks, m), as :func:`tridiagonal_solve` takes them, padded with the
+    identity."""
+    diagonal = np.ones(shape)
+    lower = np.zeros(shape)
+    upper = np.zeros(shape)
+    coo = A.tocoo()
+    same = block[coo.row] == block[coo.col]
+    b, r, c, v = block[coo.row[same]], local[coo.row[same]], local[coo.col[same]], coo.data[same]
+    on = r == c
+    diagonal[b[on], r[on]] = v[on]
+    on = c == r - 1
+    lower[b[on], r[on]] = v[on]
+    on = c == r + 1
+    upper[b[on], r[on]] = v[on]
+    return lower, diagonal, upper
+
+
+class ColumnTwoLevel:
+    """Two-level column preconditioner of a symmetric positive definite ``A`` (n, n) whose
+    unknowns lie in vertical columns with strong coupling along them (a velocity
+    component block of the thin-gap Stokes system); ``M(b)`` approximates ``A^-1 b``,
+    (n,) in and out.
+
+    ``T``: the tridiagonal column blocks of ``A`` (:func:`column_tridiagonal`: the full
+    diagonal, in-plane terms included, and the vertical neighbours), solved exactly
+    (batched Thomas algorithm, numba). Coarse space ``P`` (n, n_columns): one function
+    per column, the column's part of ``T^-1 1`` (the lubrication-like velocity profile
+    of a uniform load: a parabola between no-slip walls, nearly flat between slip walls),
+    with the Galerkin operator ``P^T A P`` (the 2D, depth-integrated problem; sparse LU,
+    AMG above COARSE_LU_LIMIT columns). One symmetric multiplicative cycle from a zero
+    guess::
+
+        x = T^-1 b;  x += P (P^T A P)^-1 P^T (b - A x);  x += T^-1 (b - A x)
+
+    ``column``, ``level`` (n,): as :func:`column_structure` takes them. Raises
+    ``ValueError`` when a column block or the coarse operator is singular."""
+
+    def __init__(self, A: sp.csr_matrix, column: np.ndarray, level: np.ndarray) -> None:
+        self.A = sp.csr_matrix(A, dtype=np.float64)
+        self.members, block, local = column_structure(column, level)
+        lower, diagonal, upper = column_tridiagonal(self.A, block, local, self.members.shape)
+        self.lower = lower
+        self.c, self.inverse = tridiagonal_factor(lower, diagonal, upper)
+        if not np.all(np.isfinite(self.inverse[self.members >= 0])):
+            raise ValueError("singular column block")
+        n = self.A.shape[0]
+        profile = self.smooth(np.ones(n))
+        self.P = sp.csr_matrix((profile, (np.arange(n), block)), shape=(n, self.members.shape[0]))
+        self.PT = self.P.T.tocsr()
+        coarse = (self.PT @ self.A @ self.P).tocsc()
+        if coarse.shape[0] < COARSE_LU_LIMIT:
+            try:
+                self.coarse = spla.splu(coarse).solve
+            except RuntimeError as error:
+                raise ValueError("singular coarse operator") from error
+        else:
+            self.coarse = Hierarchy(coarse.tocsr())
+
+    def smooth(self, r: np.ndarray) -> np.ndarray:
+        """``T^-1 r`` (n,)."""
+        return tridiagonal_gather_solve(self.lower, self.c, self.inverse, self.members, r)
+
+    def __call__(self, b: np.ndarray) -> np.ndarray:
+        A = self.A
+        x = self.smooth(b)
+        x += self.P @ self.coarse(self.PT @ (b - A @ x))
+        x += self.smooth(b - A @ x)
+        return x
+
+
+COARSE_LU_LIMIT = 200_000
+"""Largest coarse (column) problem of :class:`ColumnTwoLevel` solved by sparse LU."""
+
+
+def _velocity_columns(system: StokesSystem) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(column, level)`` (n_c,) of each velocity component's unknowns: the id of the
+    grid column (i, j) of its faces and the vertical index k."""
+    layout = system.layout
+    edges = np.cumsum((0, *layout.velocity_count))
+    out = []
+    for c, index in enumerate((layout.u_index, layout.v_index, layout.w_index)):
+        ii, jj, kk = np.nonzero(index >= 0)
+        unknown = index[ii, jj, kk] - edges[c]
+        column = np.empty(unknown.size, dtype=np.int64)
+        level = np.empty(unknown.size, dtype=np.int64)
+        column[unknown] = ii * index.shape[1] + jj
+        level[unknown] = kk
+        out.append((column, level))
+    return out
+
+
+def _column_velocity(matrix: sp.csr_matrix, column: np.ndarray, level: np.ndarray):
+    """:class:`ColumnTwoLevel` of one velocity block; small blocks go to :func:`_amg`
+    (LU) and singular ones (an isolated fluid region's rigid motion) to AMG."""
+    if matrix.shape[0] < 50:
+        return _amg(matrix)
+    try:
+        return ColumnTwoLevel(matrix, column, level)
+    except ValueError:
+        return Hierarchy(matrix)
+
+
 def _column_blocks(system: StokesSystem):
     """The tridiagonal vertical-column blocks of ``Cz`` over the u and v face columns
     (see the module docstring) and its diagonal on the w unknowns.
@@ -357,18 +503,29 @@ def _compressibility(system: StokesSystem) -> np.ndarray:
 
 
 SCHUR_APPROXIMATIONS = {"columns": _column_schur, "full": _full_schur}
+VELOCITY_PRECONDITIONERS = ("columns", "amg")
 
 
-def build_preconditioner(system: StokesSystem, schur: str = "columns") -> Preconditioner:
-    """Set up the block preconditioner (AMG hierarchies and the Schur approximation
-    ``"columns"``, the default, or ``"full"``)."""
+def build_preconditioner(
+    system: StokesSystem, schur: str = "columns", velocity: str = "columns"
+) -> Preconditioner:
+    """Set up the block preconditioner: the velocity part ``"columns"`` (the default,
+    :class:`ColumnTwoLevel`) or ``"amg"`` (one V-cycle per component) and the Schur
+    approximation ``"columns"`` (the default) or ``"full"``."""
     if schur not in SCHUR_APPROXIMATIONS:
         raise ValueError(f"schur = {schur!r} is not one of {tuple(SCHUR_APPROXIMATIONS)}")
+    if velocity not in VELOCITY_PRECONDITIONERS:
+        raise ValueError(f"velocity = {velocity!r} is not one of {VELOCITY_PRECONDITIONERS}")
     layout = system.layout
     counts = layout.velocity_count
     edges = np.cumsum((0, *counts))
     slices = [slice(int(edges[c]), int(edges[c + 1])) for c in range(3)]
-    velocity = [_amg(system.A[part, part]) for part in slices]
+    blocks = [system.A[part, part].tocsr() for part in slices]
+    if velocity == "amg":
+        velocity = [_amg(block) for block in blocks]
+    else:
+        columns = _velocity_columns(system)
+        velocity = [_column_velocity(b, *c) for b, c in zip(blocks, columns, strict=True)]
     fluid = layout.fluid
     viscous = 1.0 / (layout.volume[fluid] / system.viscosity[fluid] + _compressibility(system))
     return Preconditioner(
@@ -464,6 +621,7 @@ def solve(
     initial: np.ndarray | None = None,
     preconditioner: Preconditioner | None = None,
     schur: str = "columns",
+    velocity: str = "columns",
 ):
     """Solve the saddle-point system; returns ``(u, p, report, preconditioner)``.
 
@@ -471,7 +629,8 @@ def solve(
     relative residual of the diagonally scaled system; ``initial`` a guess
     ``concatenate([u, p])`` (warm start); ``preconditioner`` one returned by an earlier
     call, reused when the active set is the same; ``schur`` the pressure Schur
-    approximation of a new preconditioner (``"columns"`` or ``"full"``). Raises
+    approximation of a new preconditioner (``"columns"`` or ``"full"``), ``velocity``
+    its velocity part (``"columns"`` or ``"amg"``, see the module docstring). Raises
     :class:`FlowSolverError` when the Krylov solve does not reach ``rtol`` in
     ``maxiter`` iterations.
     """
@@ -500,7 +659,7 @@ def solve(
     else:
         reused = preconditioner is not None and preconditioner.signature == _signature(system)
         if not reused:
-            preconditioner = build_preconditioner(system, schur)
+            preconditioner = build_preconditioner(system, schur, velocity)
         setup = time.perf_counter() - start
 
         inverse = 1.0 / scale
