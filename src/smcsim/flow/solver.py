@@ -254,7 +254,7 @@ class FlowSolver:
         compressibility = eos_pressure = outflow = None
         if self.eos is None:
             excess = np.where(layout.fluid, state.smc_volume - layout.volume, 0.0)
-            excess[np.abs(excess) <= 1e-12 * layout.volume] = 0.0  # rounding is no demand
+            excess[np.abs(excess) <= ROUNDING * layout.volume] = 0.0  # rounding is no demand
             outflow = excess / state.last_step
         else:
             if dt is None or not dt > 0:
@@ -555,6 +555,11 @@ OVERFLOW_PASSES = 32
 """Passes of :func:`_pass_on_overflow` (an overflow moves at most this many cells)."""
 
 
+ROUNDING = 1e-12
+"""An overflow below this fraction of a cell's volume is rounding: it stays in the cell (the
+solve does not demand it either) instead of being chased through every pass."""
+
+
 def _pass_on_overflow(volume: np.ndarray, extras: np.ndarray, layout: Layout, inflows):
     """Move the SMC above the open volume of front cells (not fluid) on to their open,
     non-fluid neighbours: in the directions the SMC came in (weights: the inflow through
@@ -572,11 +577,16 @@ def _pass_on_overflow(volume: np.ndarray, extras: np.ndarray, layout: Layout, in
     receiver = layout.is_open & ~layout.fluid
     # reachable[d]: the neighbour in direction d = (axis, step) can receive
     directions = [(axis, step) for axis in range(3) for step in (1, -1)]
-    excess = np.where(receiver, np.clip(volume - layout.volume, 0.0, None), 0.0)
+    reachable = [_shifted(receiver, axis, -step) for axis, step in directions]
+    # an excess with no receiving neighbour never moves (the receivers do not change in
+    # the passes): leaving it out changes no transfer and ends the passes early
+    mobile = receiver & np.logical_or.reduce(reachable)
+    rounding = ROUNDING * layout.volume  # an excess this small is rounding: it stays
+    excess = np.where(mobile, np.clip(volume - layout.volume, 0.0, None), 0.0)
+    excess[excess <= rounding] = 0.0
     excess_box = whole
     if not np.any(excess > 0):
         return volume, extras
-    reachable = [_shifted(receiver, axis, -step) for axis, step in directions]
     weights = [w for low, high in inflows for w in (low, high)]
     weights_box = whole
     for _ in range(OVERFLOW_PASSES):
@@ -607,8 +617,9 @@ def _pass_on_overflow(volume: np.ndarray, extras: np.ndarray, layout: Layout, in
                 quantity += _shifted(given * value, axis, step) - given * value
             next_weights.append(arrived)
         weights, weights_box = next_weights, box
-        excess = np.where(receiver[region], np.clip(held - layout.volume[region], 0.0, None),
+        excess = np.where(mobile[region], np.clip(held - layout.volume[region], 0.0, None),
                           0.0)  # fmt: skip
+        excess[excess <= rounding[region]] = 0.0
         excess_box = box
     return volume, extras
 
