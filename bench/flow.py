@@ -5,25 +5,25 @@ same run.
 What it measures
 ----------------
 (a) ``--case solve``: one momentum solve on a hand-built channel (``Layout.build``, as in
-    tests/test_flow.py): 1.25 x 1.25 x 0.25 mm cells, 20 cells across a 5 mm gap, a block
-    of fluid (120 x 80 x 20 = 192 000 filled cells) at the closed end with 8 air columns
-    ahead of its free front, Newtonian 1e5 Pa s, upper mold closing at 1.667 mm/s, free-slip
-    side walls and Navier mold walls (3e6 N s/m^3) or no-slip mold walls. Timed:
-    ``assemble``, the preconditioner setup and the GMRES solve of
-    ``smcsim.flow.linear.solve`` for ``schur="columns"`` (smcsim's default) and the
-    reference ``schur="full"`` (the prototype's AMG on B Cz^-1 B^T), at rtol 1e-8 (the case
-    default) and 1e-6. One preconditioner per repeat serves both tolerances (its setup is
-    reported once; "total" = assemble + setup + solve + other). A small size is also
-    solved with ``method="direct"`` (sparse LU, the second reference), and every Krylov
-    solution is compared with it: relative max difference of the velocities and pressures
-    and of the mold force. The small channel is long and thin (150 x 20 x 10 = 30 000
-    filled cells, 10 cells across a 2.5 mm gap): SuperLU's fill-in grows with the
-    cross-section, and 60 x 25 x 20 took 513 s for one LU here
-    (150 x 20 x 10: about 1 minute, 1.9e8 nonzeros in L + U). At the large size the
-    reference for these columns is the ``schur="full"`` solution at rtol 1e-8. "other" is
-    the rest of the ``solve`` call (saddle-point matrix, scaling, final residual), which
-    ``SolveReport`` does not time. Goal: one momentum solve (assemble + the whole ``solve``
-    call, rtol 1e-8, columns) with ~2e5 filled cells under 5 s.
+    tests/test_flow.py): 1.25 x 1.25 x 0.25 mm cells, 20 cells across a 5 mm gap, a block of fluid
+    (120 x 80 x 20 = 192 000 filled cells) at the closed end with 8 air columns ahead of its free
+    front, Newtonian 1e5 Pa s, upper mold closing at 1.667 mm/s, free-slip side walls and Navier
+    mold walls (3e6 N s/m^3) or no-slip mold walls. Timed: ``assemble``, the preconditioner setup
+    and the GMRES solve of ``smcsim.flow.linear.solve`` for ``schur="columns"`` (smcsim's default)
+    and the reference ``schur="full"`` (the prototype's AMG on B Cz^-1 B^T), at rtol 1e-8 (the case
+    default) and 1e-6. Both use smcsim's default velocity preconditioner (``velocity="columns"``:
+    column tridiagonal solves + a 2D coarse problem of one profile per column; ``velocity="amg"``,
+    the earlier AMG V-cycles, took 49 against 38 iterations here with Navier walls). One
+    preconditioner per repeat serves both tolerances (its setup is reported once; "total" = assemble
+    + setup + solve + other). A small size is also solved with ``method="direct"`` (sparse LU, the
+    second reference), and every Krylov solution is compared with it: relative max difference of the
+    velocities and pressures and of the mold force. The small channel is long and thin (150 x 20 x
+    10 = 30 000 filled cells, 10 cells across a 2.5 mm gap): SuperLU's fill-in grows with the
+    cross-section, and 60 x 25 x 20 took 513 s for one LU here (150 x 20 x 10: about 1 minute, 1.9e8
+    nonzeros in L + U). At the large size the reference for these columns is the ``schur="full"``
+    solution at rtol 1e-8. "other" is the rest of the ``solve`` call (saddle-point matrix, scaling,
+    final residual), which ``SolveReport`` does not time. Goal: one momentum solve (assemble + the
+    whole ``solve`` call, rtol 1e-8, columns) with ~2e5 filled cells under 5 s.
 
 (b) ``--case full``: the built-in ``linear_compression_3d`` (frictionless channel 50 mm
     wide, a 50 x 50 x 5 mm stack, 1.667 mm/s) with ``model_copy(update=...)``: grid
