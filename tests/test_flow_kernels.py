@@ -11,11 +11,12 @@ import scipy.sparse as sp
 
 from smcsim.flow.kernels import project, saddle_point_matrix, subtract
 from smcsim.flow.layout import Layout
-from smcsim.flow.solver import OVERFLOW_PASSES, _pass_on_overflow, _shifted
+from smcsim.flow.solver import OVERFLOW_PASSES, ROUNDING, _pass_on_overflow, _shifted
 
 
 def full_grid_overflow(volume, extras, layout, inflows):
-    """The overflow passes on the whole grid (the previous implementation)."""
+    """The overflow passes on the whole grid (the previous implementation, with the same
+    rule that an excess below ``ROUNDING`` of a cell's volume stays)."""
     volume, extras = volume.copy(), extras.copy()
     receiver = layout.is_open & ~layout.fluid
     directions = [(axis, step) for axis in range(3) for step in (1, -1)]
@@ -23,6 +24,7 @@ def full_grid_overflow(volume, extras, layout, inflows):
     weights = [w for low, high in inflows for w in (low, high)]
     for _ in range(OVERFLOW_PASSES):
         excess = np.where(receiver, np.clip(volume - layout.volume, 0.0, None), 0.0)
+        excess[excess <= ROUNDING * layout.volume] = 0.0
         if not np.any(excess > 0):
             break
         masked = [np.where(ok, w, 0.0) for w, ok in zip(weights, reachable, strict=True)]
