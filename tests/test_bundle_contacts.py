@@ -356,7 +356,8 @@ def test_closest_points_equal_segment_closest_points():
 
 def test_closest_points_against_direct_minimisation():
     """|c1 - c2|^2 minimised over a 101 x 101 grid of (s, t) and refined with L-BFGS-B
-    within [0, 1]^2 is never below the kernel's, and matches it to 1e-10. (The last special
+    within [0, 1]^2 is never below the kernel's (up to the rounding of evaluating it: 4 ulp
+    of |c1 - c2|^2 = 4 were seen at the same (s, t)), and matches it to 1e-10. (The last special
     pair, 1e-9 rad from parallel, is left out: below 1.5e-8 rad segments count as parallel,
     which is exact to about the angle times the length.)"""
     rng = np.random.default_rng(12)
@@ -378,7 +379,7 @@ def test_closest_points_against_direct_minimisation():
         result = minimize(distance2, start, bounds=[(0, 1), (0, 1)], method="L-BFGS-B",
                           options={"ftol": 1e-15, "gtol": 1e-12})  # fmt: skip
         direct2 = min(result.fun, distance2(start))
-        assert found.distance**2 <= direct2 + 1e-15
+        assert found.distance**2 <= direct2 + 1e-15 * max(1.0, direct2)  # rounding only
         assert found.distance**2 == pytest.approx(direct2, abs=1e-10)
         assert distance2([found.s, found.t]) == pytest.approx(found.distance**2, abs=1e-14)
 
