@@ -21,35 +21,9 @@ from smcsim.flow.linear import (
     solve,
 )
 from smcsim.flow.stokes import assemble
+from tests.test_flow_amg import anisotropic_operator
 
 SHAPE = (24, 12, 8)
-
-
-def anisotropic_operator(shape=(24, 12, 8), seed=0) -> sp.csr_matrix:
-    """As in tests/test_flow_amg.py: a 7-point variable-coefficient diffusion operator
-    (SPD, 25 : 1 anisotropic, a Robin-like diagonal term on the vertical boundaries) on
-    ``shape`` cells."""
-    rng = np.random.default_rng(seed)
-    n = int(np.prod(shape))
-    index = np.arange(n).reshape(shape)
-    rows, cols, vals = [], [], []
-    diagonal = np.zeros(n)
-    for axis, weight in enumerate((1.0, 1.0, 25.0)):
-        lo = np.take(index, range(shape[axis] - 1), axis=axis).ravel()
-        hi = np.take(index, range(1, shape[axis]), axis=axis).ravel()
-        c = weight * rng.uniform(0.5, 2.0, lo.size)
-        rows += [lo, hi]
-        cols += [hi, lo]
-        vals += [-c, -c]
-        np.add.at(diagonal, lo, c)
-        np.add.at(diagonal, hi, c)
-    diagonal[index[:, :, [0, -1]].ravel()] += 10.0
-    rows.append(np.arange(n))
-    cols.append(np.arange(n))
-    vals.append(diagonal)
-    A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))))
-    A.sum_duplicates()
-    return A
 
 
 def grid_columns(shape=SHAPE):
