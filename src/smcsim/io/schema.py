@@ -87,6 +87,7 @@ __all__ = [
     "PatchCase",
     "RheometerCase",
     "RunConfig",
+    "SOLVER_CASES",
     "builtin_case_names",
     "load_case",
     "parse_case",
@@ -1128,13 +1129,16 @@ class PatchCase(_Frozen):
         return runs
 
 
-_SOLVERS: dict[str, type[_Frozen]] = {
+SOLVER_CASES: dict[str, type[_Frozen]] = {
     "orientation": OrientationCase,
     "rheometer": RheometerCase,
     "flow": CavityFlowCase,
     "bundles": BundleCase,
     "patch": PatchCase,
 }
+"""The case model of each ``solver``."""
+
+_SOLVERS = SOLVER_CASES
 
 
 def _allowed_keys(model: type[BaseModel], location: tuple[Any, ...]) -> list[str] | None:
