@@ -32,7 +32,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from smcsim.core import validate
-from smcsim.geometry.charges import Insert, Stack, check_inserts_disjoint
+from smcsim.geometry.charges import Charge, Insert, check_inserts_disjoint
 from smcsim.geometry.grid import CartesianGrid
 from smcsim.geometry.mold import Mold
 
@@ -72,9 +72,10 @@ def _open_length(lower, upper, bottom, top) -> np.ndarray:
     return np.maximum(length, 0.0)
 
 
-def _in_footprint(box: Insert | Stack, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    (x0, y0, _), (x1, y1, _) = box.origin, box.top_corner
-    return (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+def _in_footprint(box: Insert | Charge, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Mask of the columns at ``x``, ``y`` in the closed footprint of ``box`` (a box's
+    rectangle, a :class:`PolygonStack`'s polygon)."""
+    return box.contains(x, y)
 
 
 def _column_open_length(mold, grid, stroke, x, y, inserts) -> np.ndarray:
@@ -200,7 +201,7 @@ def column_bounds(
 def stack_fractions(
     mold: Mold,
     grid: CartesianGrid,
-    stacks: Sequence[Stack],
+    stacks: Sequence[Charge],
     stroke: float = 0.0,
     samples: int = 4,
 ) -> np.ndarray:
@@ -208,7 +209,8 @@ def stack_fractions(
     ``stroke`` (m): per column the length of ``[max(z_l, z_0), min(z_u, z_0 + l_z)]`` in the
     cell, where the column lies in the stack's footprint (``z_0 = z_l + origin[2]`` for a
     draped stack, with ``z_l``, ``z_u`` of the cell's centre: the cavity the flow solver
-    sees, so a draped stack that spans the gap fills its open cells exactly)."""
+    sees, so a draped stack that spans the gap fills its open cells exactly). A
+    :class:`~smcsim.geometry.charges.PolygonStack` fills the columns in its polygon."""
     stroke, samples = (
         validate.non_negative("stroke", stroke, "m"),
         validate.integer_in_range("samples", samples, lower=1),
