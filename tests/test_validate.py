@@ -71,6 +71,22 @@ def message_of(call) -> str:
             "rate = True: not a real number (expected a finite number)",
         ),
         (
+            lambda: validate.increasing("times", [0.0, 1.0, 1.0, 2.0], "s"),
+            "times[2] - times[1] = 0.0 s: not increasing (expected > 0 s)",
+        ),
+        (
+            lambda: validate.increasing("t", [0.0, 0.0, -0.5], "s", strict=False),
+            "t[2] - t[1] = -0.5 s: decreasing (expected >= 0 s)",
+        ),
+        (
+            lambda: validate.increasing("t", [[0.0, 1.0]], "s"),
+            "t.shape = (1, 2): wrong shape (expected (n,))",
+        ),
+        (
+            lambda: validate.increasing("t", [0.0, np.nan], "s"),
+            "t[1] = nan s: not a number (expected a finite number)",
+        ),
+        (
             lambda: validate.integer_in_range("n", 2.5, lower=0),
             "n = 2.5: not an integer (expected an integer >= 0)",
         ),
@@ -238,3 +254,10 @@ def test_one_of_and_boolean_accept_their_values():
         validate.one_of("kind", None, ("a", "b"))
     with pytest.raises(ValueError, match=r"\[1\.0, 2\.0\]: not allowed"):
         validate.one_of("kind", np.array([1.0, 2.0]), ("a", "b"))
+
+
+def test_increasing_returns_the_values_as_floats():
+    times = validate.increasing("times", [0, 1, 3], "s")
+    assert times.dtype == np.float64 and times.tolist() == [0.0, 1.0, 3.0]
+    assert validate.increasing("t", [0.0, 0.0, 1.0], "s", strict=False).shape == (3,)
+    assert validate.increasing("t", [2.0], "s").shape == (1,)

@@ -32,6 +32,7 @@ __all__ = [
     "finite",
     "finite_array",
     "in_range",
+    "increasing",
     "integer_array",
     "integer_in_range",
     "non_negative",
@@ -259,6 +260,29 @@ def non_negative(name: str, value: ArrayLike, unit: str = "") -> Any:
     m/s)``.
     """
     return in_range(name, value, lower=0.0, unit=unit)
+
+
+def increasing(name: str, values: ArrayLike, unit: str = "", *, strict: bool = True) -> Any:
+    """``values`` (n,) as a float64 array, checked to be finite and increasing: each step
+    ``values[i + 1] - values[i]`` > 0 (``strict``) or >= 0 (``strict=False``).
+
+    The message names the first offending step, e.g. ``times[2] - times[1] = 0.0 s: not
+    increasing (expected > 0 s)``, or with ``strict=False`` ``t[1] - t[0] = -0.1 s:
+    decreasing (expected >= 0 s)``.
+    """
+    array = finite_array(name, array_shape(name, values, ("n",)), unit=unit)
+    steps = np.diff(array)
+    bad = ~(steps > 0.0) if strict else ~(steps >= 0.0)
+    if np.any(bad):
+        index = int(np.flatnonzero(bad)[0])
+        raise error(
+            f"{name}[{index + 1}] - {name}[{index}]",
+            float(steps[index]),
+            "not increasing" if strict else "decreasing",
+            _with_unit("> 0" if strict else ">= 0", unit),
+            unit,
+        )
+    return array
 
 
 # -- integers, flags and choices --------------------------------------------------------------
