@@ -105,8 +105,15 @@ def test_closure_writes_into_out(name):
     result = closure(name)(A, out=out)
     assert np.shares_memory(result, out)
     assert np.array_equal(out, closure(name)(A))
-    with pytest.raises(ValueError, match="out must be a C-contiguous float64 array of shape"):
+    with pytest.raises(
+        ValueError,
+        match=r"^out\.shape = \(6, 3, 3, 3, 3\): wrong shape \(expected \(2, 3, 3, 3, 3, 3\)\)$",
+    ):
         closure(name)(A, out=np.empty((6, 3, 3, 3, 3)))
+    with pytest.raises(ValueError, match=r"^out\.dtype = 'float32': not float64"):
+        closure(name)(A, out=np.empty(out.shape, dtype=np.float32))
+    with pytest.raises(ValueError, match=r"^out\.flags\.c_contiguous = False: not C-contiguous"):
+        closure(name)(A, out=np.empty((*out.shape[:-1], 6))[..., ::2])
 
 
 def test_new_output_restores_numpy_huge_page_setting():

@@ -132,12 +132,18 @@ def test_orientation_functions_weighted_hand_example():
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"directions": [[1.0, 0.0, 0.0]]}, r"shape \(n, 3\) with n >= 2"),
+        (
+            {"directions": [[1.0, 0.0, 0.0]]},
+            r"^len\(directions\) = 1: too few \(expected >= 2 directions\)$",
+        ),
         (
             {"directions": np.eye(3), "weights": [1.0, -1.0, 0.0]},
-            r"weights must be finite and >= 0, got min -1\.0",
+            r"^weights\[1\] = -1\.0: negative \(expected >= 0\)$",
         ),
-        ({"directions": np.eye(3), "weights": [1.0, 0.0, 0.0]}, "at least one pair"),
+        (
+            {"directions": np.eye(3), "weights": [1.0, 0.0, 0.0]},
+            r"^sum of the pair weights = 0\.0: zero: .*at least one pair",
+        ),
         (
             {"directions": np.eye(3), "max_pairs": 0},
             r"max_pairs = 0: too small \(expected an integer >= 1\)",
@@ -403,9 +409,17 @@ def test_monte_carlo_contacts_reproducible_and_accepts_directions():
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"n_segments": 20}, r"box edge .* must exceed 2 \(length \+ diameter\)"),
+        (
+            {"n_segments": 20},
+            r"^n_segments = 20: too few: at volume_fraction = 0\.1 the box edge is .* m "
+            r"\(expected more segments: the box edge must exceed 2 \(length \+ diameter\)",
+        ),
         ({"n_segments": 1}, r"n_segments = 1: too small \(expected an integer >= 2\)"),
-        ({"directions_or_A0": np.ones((10, 3))}, r"shape \(3, 3\) or \(n_segments, 3\)"),
+        (
+            {"directions_or_A0": np.ones((10, 3))},
+            r"^directions_or_A0\.shape = \(10, 3\): wrong shape "
+            r"\(expected \(3, 3\) or \(n_segments, 3\) = \(500, 3\)\)$",
+        ),
         ({"volume_fraction": 0.0}, r"volume_fraction = 0\.0: zero \(expected in \(0, 1\)\)"),
     ],
 )

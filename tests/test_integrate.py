@@ -190,11 +190,16 @@ def test_fiber_at_rest_does_not_move():
     ("kwargs", "error", "match"),
     [
         ({"A0": np.eye(3)}, ValueError, r"trace of A0 = 3\.0: not 1 \(expected 1 within"),
-        ({"t": np.array([1.0, 0.0])}, ValueError, "non-decreasing"),
+        (
+            {"t": np.array([1.0, 0.0])},
+            ValueError,
+            r"^t\[1\] - t\[0\] = -1\.0 s: decreasing \(expected >= 0 s\)$",
+        ),
+        ({"t": np.array([])}, ValueError, r"^len\(t\) = 0: no times"),
         ({"Ci": 0.1, "model": "jeffery"}, TypeError, "unexpected parameter"),
-        ({"rtol": 0.0}, ValueError, "rtol"),
+        ({"rtol": 0.0}, ValueError, r"^rtol = 0\.0: zero \(expected > 0\)$"),
         ({"model": "jefery"}, ValueError, "allowed: jeffery"),
-        ({"threads": 0}, ValueError, "threads = 0 is outside the allowed range"),
+        ({"threads": 0}, ValueError, r"^threads = 0: too small \(expected an integer in \[1, "),
     ],
 )
 def test_evolve_rejects_bad_input(kwargs, error, match):

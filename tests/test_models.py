@@ -103,7 +103,7 @@ def test_unknown_parameter_raises_type_error(name):
 def test_out_of_range_parameter_names_field_and_range():
     with pytest.raises(ValueError, match=r"kappa = 1.5 is outside the allowed range \[0.0, 1.0\]"):
         rate("rsc", np.eye(3) / 3, np.zeros((3, 3)), xi=1.0, kappa=1.5)
-    with pytest.raises(ValueError, match="shape factor xi"):
+    with pytest.raises(ValueError, match=r"^xi = 1\.5: too large \(expected in \[-1, 1\]\)$"):
         rate("jeffery", np.eye(3) / 3, np.zeros((3, 3)), xi=1.5)
 
 

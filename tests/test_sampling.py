@@ -38,13 +38,13 @@ def test_random_directions_reproducible_with_seed():
 
 
 def test_random_directions_rejects_seed_and_rng_together():
-    with pytest.raises(ValueError, match="either seed or rng"):
+    with pytest.raises(ValueError, match=r"^seed = 1: given together with rng \(expected either"):
         random_directions(3, seed=1, rng=np.random.default_rng(1))
 
 
 @pytest.mark.parametrize("n", [-1, 2.5, True])
 def test_random_directions_rejects_bad_count(n):
-    with pytest.raises(ValueError, match=r"n must be an integer >= 0, got"):
+    with pytest.raises(ValueError, match=r"^n = \S+: .* \(expected an integer >= 0\)$"):
         random_directions(n, seed=0)
 
 
@@ -205,8 +205,7 @@ def test_discrete_orientation_tensor4_is_symmetric_and_contracts_to_second_order
 def test_discrete_orientation_tensor_rejects_zero_direction():
     with pytest.raises(
         ValueError,
-        match=r"directions must have non-zero, finite length.*"
-        r"index \(1,\) with length 0\.0",
+        match=r"^\|directions\[1\]\| = 0\.0: zero \(expected > 0\)$",
     ):
         discrete_orientation_tensor([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
 
@@ -214,9 +213,9 @@ def test_discrete_orientation_tensor_rejects_zero_direction():
 @pytest.mark.parametrize(
     ("weights", "message"),
     [
-        ([1.0, -1.0], r"weights must be finite and >= 0, got min -1\.0"),
-        ([0.0, 0.0], "positive sum"),
-        ([1.0, 2.0, 3.0], r"weights must have shape \(2,\)"),
+        ([1.0, -1.0], r"^weights\[1\] = -1\.0: negative \(expected >= 0\)$"),
+        ([0.0, 0.0], r"^sum\(weights\) = 0\.0: zero \(expected > 0 for every set"),
+        ([1.0, 2.0, 3.0], r"^weights\.shape = \(3,\): wrong shape \(expected \(2,\)\)$"),
     ],
 )
 def test_discrete_orientation_tensor_rejects_bad_weights(weights, message):
@@ -281,11 +280,11 @@ def test_project_directions_rejects_invalid_orientation_tensor(A0, message):
 
 def test_project_directions_rejects_direction_in_null_space():
     """e_y lies in the null space of e_x (x) e_x: A0 . p_hat = 0 has no direction."""
-    with pytest.raises(ValueError, match=r"A0 \. p_hat must have non-zero, finite length"):
+    with pytest.raises(ValueError, match=r"^\|A0 \. p_hat\[1\]\| = 0\.0: zero \(expected > 0\)$"):
         project_directions(unidirectional(0), [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
 @pytest.mark.parametrize("axis", [3, -1, True])
 def test_unidirectional_rejects_bad_axis(axis):
-    with pytest.raises(ValueError, match=r"axis must be 0, 1 or 2 \(x, y, z\), got"):
+    with pytest.raises(ValueError, match=r"^axis = \S+: not allowed \(expected one of 0, 1, 2\)$"):
         unidirectional(axis)

@@ -15,6 +15,8 @@ from contextlib import contextmanager
 
 import numba
 
+from smcsim.core import validate
+
 __all__ = ["POINTS_PER_THREAD", "batch_threads", "threads_for"]
 
 POINTS_PER_THREAD = 4096
@@ -39,10 +41,9 @@ def batch_threads(points: int, threads: int | None = None) -> Iterator[int]:
         return
     if threads is None:
         threads = threads_for(points)
-    elif not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
-        raise ValueError(
-            f"threads = {threads!r} is outside the allowed range "
-            f"[1, {numba.config.NUMBA_NUM_THREADS}]"
+    else:
+        threads = validate.integer_in_range(
+            "threads", threads, lower=1, upper=numba.config.NUMBA_NUM_THREADS
         )
     previous = numba.get_num_threads()
     numba.set_num_threads(threads)

@@ -30,9 +30,13 @@ from smcsim.orientation.flows import (
     HomogeneousFlow,
     make_flow,
     planar_elongation,
+    planar_elongation_gradient,
     shear_elongation,
+    shear_elongation_gradient,
     simple_shear,
+    simple_shear_gradient,
     uniaxial_elongation,
+    uniaxial_elongation_gradient,
 )
 from smcsim.orientation.integrate import IntegrationStats, evolve
 from smcsim.orientation.models import MODELS, OrientationModel, model_names, rate
@@ -73,6 +77,7 @@ __all__ = [
     "orientation_functions",
     "orientation_functions_named",
     "planar_elongation",
+    "planar_elongation_gradient",
     "project_directions",
     "random_directions",
     "rate",
@@ -80,7 +85,10 @@ __all__ = [
     "segment_closest_points",
     "shape_factor",
     "shear_elongation",
+    "shear_elongation_gradient",
     "simple_shear",
+    "simple_shear_gradient",
     "uniaxial_elongation",
+    "uniaxial_elongation_gradient",
     "zhang_aspect_ratio",
 ]

@@ -23,6 +23,7 @@ from numba import njit, prange
 
 from smcsim._parallel import batch_threads
 from smcsim._registry import Registry
+from smcsim.core import validate
 
 __all__ = ["CLOSURES", "closure", "closure_names"]
 
@@ -345,9 +346,7 @@ def _orthotropic_kernel(principal, R, out, unique, first):
 
 
 def _flatten(A: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
-    A = np.asarray(A, dtype=float)
-    if A.ndim < 2 or A.shape[-2:] != (3, 3):
-        raise ValueError(f"closure: A must have shape (..., 3, 3), got {A.shape}")
+    A = validate.array_shape("A", np.asarray(A, dtype=float), (..., 3, 3))
     return np.ascontiguousarray(A.reshape(-1, 3, 3)), A.shape[:-2]
 
 
@@ -378,10 +377,12 @@ def _output(out: np.ndarray | None, n: int, batch: tuple[int, ...]) -> np.ndarra
     if out is None:
         return _new_array((n, 81))
     shape = (*batch, 3, 3, 3, 3)
-    if out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
-        raise ValueError(
-            f"closure: out must be a C-contiguous float64 array of shape {shape}, got "
-            f"{out.dtype} {out.shape}"
+    validate.array_shape("out", out, shape)
+    if out.dtype != np.float64:
+        raise validate.error("out.dtype", str(out.dtype), "not float64", "float64")
+    if not out.flags.c_contiguous:
+        raise validate.error(
+            "out.flags.c_contiguous", False, "not C-contiguous", "a C-contiguous array"
         )
     return out.reshape(n, 81)
 

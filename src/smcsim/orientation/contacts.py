@@ -144,9 +144,9 @@ def orientation_functions(
     max_pairs : pair budget of the exact evaluation and size of the subsample.
     seed : seed of the pair subsample.
     """
-    p = _unit_vectors(directions)
-    if p.ndim != 2 or p.shape[0] < 2:
-        raise ValueError(f"directions must have shape (n, 3) with n >= 2, got {p.shape}")
+    p = validate.array_shape("directions", _unit_vectors(directions), ("n", 3))
+    if p.shape[0] < 2:
+        raise validate.error("len(directions)", p.shape[0], "too few", ">= 2 directions")
     n = p.shape[0]
     w = _checked_weights(weights, (n,))
     max_pairs = validate.integer_in_range("max_pairs", max_pairs, lower=1)
@@ -166,7 +166,12 @@ def orientation_functions(
             cols = (rows + rng.integers(1, n, size=size)) % n
             sums += _pair_sums(p[rows], p[cols], w[rows] * w[cols])
     if not sums[0] > 0.0:
-        raise ValueError("weights must give at least one pair of distinct directions weight > 0")
+        raise validate.error(
+            "sum of the pair weights",
+            float(sums[0]),
+            "zero: weights give no pair of distinct directions weight",
+            "> 0, at least one pair of distinct directions with weight > 0",
+        )
     return OrientationFunctions(float(sums[1] / sums[0]), float(sums[2] / sums[0]))
 
 
@@ -276,8 +281,7 @@ def segment_closest_points(
     SegmentClosestPoints with ``s, t`` (...), ``c1, c2`` (..., 3) in m and ``dist`` (...) in m.
     """
     p1, q1, p2, q2 = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (p1, q1, p2, q2)))
-    if p1.ndim < 1 or p1.shape[-1] != 3:
-        raise ValueError(f"segment end points must have shape (..., 3), got {p1.shape}")
+    validate.array_shape("segment end points", p1, (..., 3))
     d1, d2, r = q1 - p1, q2 - p2, p1 - p2
     a, e, b = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2)
     c, f = _dot(d1, r), _dot(d2, r)
@@ -338,16 +342,19 @@ def monte_carlo_contacts(
     else:
         p = _unit_vectors(directions_or_A0, name="directions_or_A0")
         if p.shape != (n_segments, 3):
-            raise ValueError(
-                f"directions_or_A0 must have shape (3, 3) or (n_segments, 3) = "
-                f"({n_segments}, 3), got shape {p.shape}"
+            raise validate.error(
+                "directions_or_A0.shape",
+                p.shape,
+                "wrong shape",
+                f"(3, 3) or (n_segments, 3) = ({n_segments}, 3)",
             )
     box = (n_segments * np.pi * d**2 * l / (4.0 * f)) ** (1.0 / 3.0)
     if box <= 2.0 * (l + d):
-        raise ValueError(
-            f"n_segments = {n_segments} at volume_fraction = {f!r} gives a box edge "
-            f"{box!r} m, which must exceed 2 (length + diameter) = {2.0 * (l + d)!r} m; "
-            f"use more segments"
+        raise validate.error(
+            "n_segments",
+            n_segments,
+            f"too few: at volume_fraction = {f!r} the box edge is {box!r} m",
+            f"more segments: the box edge must exceed 2 (length + diameter) = {2.0 * (l + d)!r} m",
         )
     midpoints = rng.random((n_segments, 3))
     half = 0.5 * l / box * p

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from smcsim._parallel import batch_threads
+from smcsim.core import validate
 from smcsim.orientation.closures import closure as get_closure
 from smcsim.orientation.models import MODELS
 from smcsim.tensors import check_orientation_tensor, from_sym6, to_sym6
@@ -52,9 +53,7 @@ def _velocity_gradient_function(
     n = int(np.prod(batch, dtype=int))
 
     def broadcast(value: np.ndarray) -> np.ndarray:
-        value = np.asarray(value, dtype=float)
-        if value.shape[-2:] != (3, 3):
-            raise ValueError(f"velocity gradient L must have shape (..., 3, 3), got {value.shape}")
+        value = validate.array_shape("L", np.asarray(value, dtype=float), (..., 3, 3))
         return np.ascontiguousarray(np.broadcast_to(value, (*batch, 3, 3)).reshape(n, 3, 3))
 
     if callable(L):
@@ -100,14 +99,13 @@ def evolve(
     """
     spec = MODELS[model]
     values = spec.resolve(params)
-    if not -1.0 <= float(xi) <= 1.0:
-        raise ValueError(f"shape factor xi = {xi!r} is outside the allowed range [-1, 1]")
-    if not (rtol > 0.0 and atol > 0.0):
-        raise ValueError(f"rtol = {rtol!r} and atol = {atol!r} must both be > 0")
+    validate.in_range("xi", xi, lower=-1.0, upper=1.0)
+    validate.positive("rtol", rtol)
+    validate.positive("atol", atol)
     A0 = check_orientation_tensor(A0, name="A0")
-    t = np.asarray(t, dtype=float)
-    if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) < 0.0) or not np.all(np.isfinite(t)):
-        raise ValueError("t must be a non-empty, finite, non-decreasing 1D array of times in s")
+    t = validate.increasing("t", t, "s", strict=False)
+    if t.size == 0:
+        raise validate.error("len(t)", 0, "no times", "at least one time")
     batch = A0.shape[:-2]
     velocity_gradient = _velocity_gradient_function(L, batch)
     closure_function = get_closure(closure) if isinstance(closure, str) else closure

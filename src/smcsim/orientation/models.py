@@ -28,6 +28,7 @@ from numba import njit, prange
 
 from smcsim._parallel import batch_threads
 from smcsim._registry import Registry
+from smcsim.core import validate
 from smcsim.orientation.closures import closure as get_closure
 
 __all__ = ["MODELS", "OrientationModel", "model_names", "rate"]
@@ -483,11 +484,8 @@ def rate(
     """
     spec = MODELS[model]
     values = spec.resolve(params)
-    if not -1.0 <= float(xi) <= 1.0:
-        raise ValueError(f"shape factor xi = {xi!r} is outside the allowed range [-1, 1]")
-    A = np.asarray(A, dtype=float)
-    if A.ndim < 2 or A.shape[-2:] != (3, 3):
-        raise ValueError(f"A must have shape (..., 3, 3), got {A.shape}")
+    validate.in_range("xi", xi, lower=-1.0, upper=1.0)
+    A = validate.array_shape("A", np.asarray(A, dtype=float), (..., 3, 3))
     L = np.asarray(L, dtype=float)
     batch = np.broadcast_shapes(A.shape[:-2], L.shape[:-2])
     A_flat = np.ascontiguousarray(np.broadcast_to(A, (*batch, 3, 3)).reshape(-1, 3, 3))

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from smcsim._registry import Registry
+from smcsim.core import validate
 from smcsim.tensors import check_orientation_tensor
 
 __all__ = [
@@ -38,22 +39,19 @@ INITIAL_STATES: Registry[Callable[[], NDArray[np.float64]]] = Registry("initial 
 
 def _resolve_rng(seed: int | None, rng: np.random.Generator | None) -> np.random.Generator:
     if seed is not None and rng is not None:
-        raise ValueError("give either seed or rng, not both")
+        raise validate.error("seed", seed, "given together with rng", "either seed or rng")
     return rng if rng is not None else np.random.default_rng(seed)
 
 
 def _unit_vectors(directions: ArrayLike, name: str = "directions") -> NDArray[np.float64]:
-    directions = np.asarray(directions, dtype=float)
-    if directions.ndim < 1 or directions.shape[-1] != 3:
-        raise ValueError(f"{name} must have shape (..., 3), got shape {directions.shape}")
+    directions = validate.array_shape(name, np.asarray(directions, dtype=float), (..., 3))
     norms = np.linalg.norm(directions, axis=-1)
     bad = np.argwhere(~(np.isfinite(norms) & (norms > 0.0)))
     if len(bad):
         first = tuple(int(i) for i in bad[0])
-        raise ValueError(
-            f"{name} must have non-zero, finite length (> 0); {len(bad)} vector(s) do not, "
-            f"first at index {first} with length {float(norms[first])!r}"
-        )
+        where = ", ".join(str(i) for i in first)
+        label = f"|{name}[{where}]|" if first else f"|{name}|"
+        validate.positive(label, float(norms[first]))
     return directions / norms[..., None]
 
 
@@ -76,8 +74,7 @@ def random_directions(
     -------
     (n, 3) array of unit vectors (dimensionless).
     """
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0:
-        raise ValueError(f"n must be an integer >= 0, got {n!r}")
+    n = validate.integer_in_range("n", n, lower=0)
     generator = _resolve_rng(seed, rng)
     phi = generator.uniform(0.0, 2.0 * np.pi, size=n)
     cos_theta = generator.uniform(-1.0, 1.0, size=n)
@@ -111,9 +108,7 @@ def project_directions(A0: ArrayLike, p_hat: ArrayLike) -> NDArray[np.float64]:
     ``p_hat`` in the null space of ``A0``, probability zero for random ``p_hat``).
     """
     A0 = check_orientation_tensor(A0, tol=_TENSOR_TOLERANCE, name="A0", shape=(3, 3))
-    p_hat = np.asarray(p_hat, dtype=float)
-    if p_hat.ndim < 1 or p_hat.shape[-1] != 3:
-        raise ValueError(f"p_hat must have shape (..., 3), got shape {p_hat.shape}")
+    p_hat = validate.array_shape("p_hat", np.asarray(p_hat, dtype=float), (..., 3))
     return _unit_vectors(p_hat @ A0.T, name="A0 . p_hat")
 
 
@@ -138,16 +133,13 @@ def _checked_weights(
 ) -> NDArray[np.float64]:
     if weights is None:
         return np.ones(batch_shape)
-    weights = np.asarray(weights, dtype=float)
-    if weights.shape != batch_shape:
-        raise ValueError(
-            f"weights must have shape {batch_shape} (the directions' shape without the "
-            f"last axis), got shape {weights.shape}"
-        )
-    if not np.all(np.isfinite(weights)) or np.any(weights < 0.0):
-        raise ValueError(f"weights must be finite and >= 0, got min {float(np.min(weights))!r}")
-    if np.any(weights.sum(axis=-1) <= 0.0):
-        raise ValueError("weights must have a positive sum for every set of directions")
+    weights = validate.array_shape("weights", np.asarray(weights, dtype=float), batch_shape)
+    validate.non_negative("weights", weights)
+    sums = weights.sum(axis=-1)
+    if np.any(sums <= 0.0):
+        first = tuple(int(i) for i in np.argwhere(sums <= 0.0)[0])
+        label = f"sum(weights[{', '.join(str(i) for i in first)}, :])" if first else "sum(weights)"
+        raise validate.error(label, float(sums[first]), "zero", "> 0 for every set of directions")
     return weights
 
 
@@ -156,8 +148,9 @@ def _directions_and_weights(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Unit directions (..., n, 3), weights (..., n) and their sums (...)."""
     p = _unit_vectors(directions)
-    if p.ndim < 2 or p.shape[-2] == 0:
-        raise ValueError(f"directions must have shape (..., n, 3) with n >= 1, got {p.shape}")
+    validate.array_shape("directions", p, (..., "n", 3))
+    if p.shape[-2] == 0:
+        raise validate.error("directions.shape", p.shape, "no directions", "(..., n, 3), n >= 1")
     w = _checked_weights(weights, p.shape[:-1])
     return p, w, w.sum(axis=-1)
 
@@ -212,8 +205,7 @@ def planar_isotropic() -> NDArray[np.float64]:
 
 def unidirectional(axis: int = 0) -> NDArray[np.float64]:
     """Unidirectional orientation ``A = e_axis (x) e_axis`` (axis 0, 1, 2 = x, y, z)."""
-    if isinstance(axis, bool) or axis not in (0, 1, 2):
-        raise ValueError(f"axis must be 0, 1 or 2 (x, y, z), got {axis!r}")
+    validate.one_of("axis", axis, (0, 1, 2))
     A = np.zeros((3, 3))
     A[axis, axis] = 1.0
     return A
