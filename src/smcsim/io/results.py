@@ -34,9 +34,13 @@ __all__ = [
 ]
 
 CHECKPOINT_FOLDER = "checkpoints"
-RESTART_FREE_KEYS = ("end_time", "final_gap", "max_steps", "output_interval", "checkpoint_interval")
-"""Keys of a case's ``[run]`` table that a restart may change: where the run ends and how
-often it writes (the physics, the grid and the step control must stay)."""
+RESTART_FREE_KEYS = ("end_time", "final_gap", "max_steps")
+"""Keys of a case's ``[run]`` table that a restart may change: where the run ends. The
+``[output]`` table (how often the run writes) may change too; the physics, the grid and
+the step control must stay."""
+
+RESTART_FREE_TABLES = ("output",)
+"""Tables of a case that a restart may change wholly."""
 
 
 class ResultsFolderError(ValueError):
@@ -62,8 +66,11 @@ def check_output_folder(out: str | Path) -> Path:
 
 def case_digest(case: dict[str, Any]) -> str:
     """SHA-256 (hex) of the resolved case ``case`` (a ``model_dump``) without the
-    :data:`RESTART_FREE_KEYS` of its ``run`` table; keys in sorted order, floats as JSON."""
+    :data:`RESTART_FREE_KEYS` of its ``run`` table and the :data:`RESTART_FREE_TABLES`;
+    keys in sorted order, floats as JSON."""
     data = copy.deepcopy(case)
+    for table in RESTART_FREE_TABLES:
+        data.pop(table, None)
     run = data.get("run")
     if isinstance(run, dict):
         for key in RESTART_FREE_KEYS:

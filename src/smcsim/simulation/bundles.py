@@ -231,9 +231,11 @@ def _macro_reference(model: BundleModel, times: np.ndarray) -> np.ndarray | None
         raise BundleRunError("[macro] needs a homogeneous flow (an analytic flow with slip)")
     A0 = global_orientation(model.bundles)
     times = np.asarray(times, dtype=float)
+    orientation = model.case.orientation
     return evolve(
-        A0, model.flow.velocity_gradient, times, model=config.model, xi=config.xi,
-        closure=config.closure,
+        A0, model.flow.velocity_gradient, times, model=orientation.model,
+        xi=model.case.fibers.xi, closure=orientation.closure,
+        **orientation.resolved_parameters(),
     )  # fmt: skip
 
 
@@ -561,8 +563,8 @@ def run_bundle_case(
     """
     simulation = Simulation(
         BundleRunModel(build_bundle_model(case, base)), Path(out), case.model_dump(),
-        output_interval=case.run.output_interval,
-        checkpoint_interval=case.run.checkpoint_interval, end_time=case.run.end_time,
+        output_interval=case.output.interval,
+        checkpoint_interval=case.output.checkpoint_interval, end_time=case.run.end_time,
         max_steps=case.run.max_steps, restart=restart, progress=progress,
         error_type=BundleRunError,
     )  # fmt: skip

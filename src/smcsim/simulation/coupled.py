@@ -17,7 +17,7 @@ The flow case sets the run: its end (final gap, end time), output interval, chec
 interval and steps. The bundle case supplies the bundles (``[[line]]``, ``[[stack]]``),
 ``[interaction]``, ``[mapping]`` and, of its ``[run]`` table, ``max_step``, ``courant``,
 ``seed``, ``inextensible``, ``bending`` and ``resistance``; its ``[flow]`` table and its
-``end_time``, ``output_interval``, ``checkpoint_interval`` and ``max_steps`` are ignored,
+``end_time`` and ``max_steps`` and its ``[output]`` table are ignored,
 and ``[macro]`` is refused (the macro comparison needs a homogeneous flow).
 
 The results folder holds both runs' files: ``history.csv`` (one row per flow step: the
@@ -279,8 +279,8 @@ def run_flow_with_bundles(
     with threadpool_limits(limits=1, user_api="blas"):
         simulation = Simulation(
             build_flow_bundles_model(flow_case, bundle_case), Path(out),
-            coupled_case(flow_case, bundle_case), output_interval=run.output_interval,
-            checkpoint_interval=run.checkpoint_interval, end_time=run.end_time,
+            coupled_case(flow_case, bundle_case), output_interval=flow_case.output.interval,
+            checkpoint_interval=flow_case.output.checkpoint_interval, end_time=run.end_time,
             max_steps=run.max_steps, restart=restart, progress=progress,
             error_type=FlowBundlesRunError,
         )  # fmt: skip

@@ -4,7 +4,7 @@ Results (architecture.md): ``history.csv`` (one row per step), ``summary.json``,
 ``fields.pvd`` + ``fields/*.vtu`` (open cells: fill, velocity, pressure, density,
 temperature, viscosity, shear rate) for ParaView, ``plots/fill_*.png`` (top view of the
 fill state per output time) and ``plots/press.png`` (force and gap), and HDF5 checkpoints
-in ``checkpoints/`` every ``run.checkpoint_interval`` steps; ``restart=True`` continues
+in ``checkpoints/`` every ``output.checkpoint_interval`` steps; ``restart=True`` continues
 from the newest checkpoint (the same results to within the solver tolerance: the
 preconditioner and the warm start are rebuilt).
 
@@ -30,18 +30,12 @@ from smcsim.flow.solver import FlowSolution, FlowSolver, FlowState
 from smcsim.geometry import (
     CartesianGrid,
     Mold,
-    Rib,
-    Stack,
     check_charges,
     column_bounds,
-    dome,
-    flat_box,
-    flat_channel,
-    footprint_points,
     from_arrays,
-    ribbed_plate,
     stack_fractions,
 )
+from smcsim.geometry.charges import Charge, charge_points
 from smcsim.io.fields import PvdCollection, write_grid_vtu
 from smcsim.io.plots import plot_charge_top_view, plot_fill_top_view, plot_press_history
 from smcsim.io.schema import CavityFlowCase
@@ -104,28 +98,14 @@ class FlowModel:
         return self.initial_gap - stroke
 
 
-def _mold(case: CavityFlowCase) -> Mold:
-    shape = case.mold
-    if shape.kind == "flat_box":
-        return flat_box(shape.length, shape.width, shape.gap)
-    if shape.kind == "flat_channel":
-        return flat_channel(shape.length, shape.width, shape.gap)
-    if shape.kind == "ribbed_plate":
-        ribs = [Rib(**rib.model_dump()) for rib in shape.ribs]
-        return ribbed_plate(
-            shape.length, shape.width, shape.thickness, ribs, resolution=shape.resolution
-        )
-    return dome(shape.length, shape.width, shape.thickness, shape.height, shape.resolution)
-
-
-def _opened(mold: Mold, stacks: list[Stack]) -> Mold:
-    """A mold given by its final shape (ribbed plate, dome) with its upper half raised (or
-    lowered) so that it touches the highest point of the stacks at stroke 0 (of a draped
-    stack, the top of its material over its footprint): the press starts open by the
-    stacks' excess thickness."""
+def _opened(mold: Mold, stacks: list[Charge]) -> Mold:
+    """A mold given by its closed shape (ribbed plate, dome, STL part, ...) with its upper
+    half raised (or lowered) so that it touches the highest point of the stacks at stroke
+    0 (of a draped stack, the top of its material over its footprint): the press starts
+    open by the stacks' excess thickness."""
     clearance = np.inf
     for stack in stacks:
-        x, y = footprint_points(mold, stack.origin[:2], stack.top_corner[:2])
+        x, y = charge_points(mold, stack)
         _bottom, top = stack.z_range(mold.lower_at(x, y))
         clearance = min(clearance, float(np.min(mold.upper_at(x, y) - top)))
     if clearance == 0.0:
@@ -142,9 +122,9 @@ def build_flow_model(case: CavityFlowCase) -> FlowModel:
     Raises ``ValueError`` (naming the field) for stacks outside the cavity, thicker than
     the initial gap or overlapping, and for a grid with fewer than two cells across the
     final gap."""
-    stacks = [Stack(**stack.model_dump()) for stack in case.charge]
-    mold = _mold(case)
-    if case.mold.kind not in ("flat_box", "flat_channel"):  # flat molds give the start gap
+    stacks = [stack.build() for stack in case.charge]
+    mold = case.mold.build()
+    if case.mold.start_gap is None:  # flat molds give the start gap
         mold = _opened(mold, stacks)
     check_charges(mold, stacks)
     grid = CartesianGrid.covering(mold, case.grid.spacing)
@@ -200,14 +180,14 @@ def _sensor_pressures(model: FlowModel, solution: FlowSolution) -> list[float]:
     """Mean pressure (Pa) over the fluid cells of the column under each sensor (0 where
     the column holds no fluid)."""
     values = []
-    if not model.case.sensors:
+    if not model.case.sensors.positions:
         return values
     layout = solution.layout
     pressure = np.zeros(layout.shape)
     pressure[layout.fluid] = solution.p
     (x0, y0, _), (dx, dy, _) = model.grid.origin, model.grid.spacing
     nx, ny, _ = layout.shape
-    for x, y in model.case.sensors:
+    for x, y in model.case.sensors.positions:
         i = min(max(int((x - x0) // dx), 0), nx - 1)
         j = min(max(int((y - y0) // dy), 0), ny - 1)
         fluid = layout.fluid[i, j]
@@ -308,7 +288,7 @@ class FlowRunModel:
         self.case = model.case
         self.name = model.case.name
         self.columns = HISTORY_COLUMNS + tuple(
-            f"sensor_{k + 1}_Pa" for k in range(len(model.case.sensors))
+            f"sensor_{k + 1}_Pa" for k in range(len(model.case.sensors.positions))
         )
         self.compressible = model.solver.eos is not None
         self.compliant = model.press.compliance is not None
@@ -366,7 +346,7 @@ class FlowRunModel:
                 self.fill_time = flow.time if self.fill_time is None else self.fill_time
                 self.full_layout = layout
                 return None
-        cap = max(min(limit, cap), 1e-9 * run.output_interval)
+        cap = max(min(limit, cap), 1e-9 * self.case.output.interval)
         dt = min(state.dt_guess, cap)
         last = (run.final_gap is not None and gap <= run.final_gap * (1 + 1e-9)) or (
             run.end_time is not None and flow.time >= run.end_time * (1 - 1e-12)
@@ -551,8 +531,8 @@ def run_flow_case(
     with threadpool_limits(limits=1, user_api="blas"):
         simulation = Simulation(
             FlowRunModel(build_flow_model(case)), Path(out), case.model_dump(),
-            output_interval=case.run.output_interval,
-            checkpoint_interval=case.run.checkpoint_interval, end_time=case.run.end_time,
+            output_interval=case.output.interval,
+            checkpoint_interval=case.output.checkpoint_interval, end_time=case.run.end_time,
             max_steps=case.run.max_steps, restart=restart, progress=progress,
             error_type=FlowRunError,
         )  # fmt: skip

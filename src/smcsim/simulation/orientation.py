@@ -78,8 +78,8 @@ def _variant(case: OrientationCase, label: str) -> tuple[str, str, dict[str, flo
 
 def run_orientation_case(case: OrientationCase, compare: Sequence[str] = ()) -> OrientationResult:
     """Integrate the case and each comparison variant (closure or model names)."""
-    flow = make_flow(case.flow.kind, case.flow.rate, case.flow.elongation_rate)
-    strain = np.linspace(0.0, case.run.strain, case.run.outputs)
+    flow = make_flow(case.flow.function_name, case.flow.rate, case.flow.elongation_rate)
+    strain = np.linspace(0.0, case.run.strain, case.output.count)
     times = flow.time_for_strain(strain)
     A0 = case.fibers.initial_tensor()
     variants = [
@@ -116,7 +116,7 @@ def run_orientation_case(case: OrientationCase, compare: Sequence[str] = ()) -> 
 
 
 def _strain_label(case: OrientationCase) -> str:
-    return "shear strain" if case.flow.kind.startswith("shear") else "Hencky strain"
+    return "shear strain" if "shear" in case.flow.kind else "Hencky strain"
 
 
 def _history_rows(result: OrientationResult, run: OrientationRun) -> np.ndarray:

@@ -9,7 +9,7 @@ Newton iterations and step cuts), ``summary.json``, ``fields.pvd`` + VTU files a
 ``run.outputs`` steps spread evenly over the run, t = 0 and the end included (point
 displacements; per element Cauchy stress, Green strain, damage, current fiber
 direction, shear angle), ``plots/force_displacement.png``, ``plots/damage.png`` and HDF5
-checkpoints every ``run.checkpoint_interval`` steps (``restart=True`` continues from the
+checkpoints every ``output.checkpoint_interval`` steps (``restart=True`` continues from the
 newest). A sweep writes each run to ``run_<k>/`` plus an overlay ``plots/sweep.png`` and
 a combined ``summary.json``. A run whose solver fails, or that is interrupted (Ctrl-C),
 keeps the history so far, its last row the state it stopped at.
@@ -27,7 +27,7 @@ from smcsim.io.checkpoint import latest_checkpoint
 from smcsim.io.fields import PvdCollection, write_surface_vtu
 from smcsim.io.plots import plot_patch_curves, plot_patch_damage
 from smcsim.io.results import CHECKPOINT_FOLDER, ResultsFolderError
-from smcsim.io.schema import BoundaryConfig, PatchCase, PatchRunConfig
+from smcsim.io.schema.patch import BoundaryConfig, PatchCase, PatchOutputConfig
 from smcsim.io.writers import write_json
 from smcsim.patches import (
     Constraint,
@@ -59,8 +59,8 @@ HISTORY_COLUMNS = (
     "max_stitching_damage", "mean_matrix_damage", "mean_stitching_damage",
     "newton_iterations", "step_cuts",
 )  # fmt: skip
-CHECKPOINT_INTERVAL: int = PatchRunConfig.model_fields["checkpoint_interval"].default
-"""Steps between two checkpoints of a patch run unless the case's ``[run]
+CHECKPOINT_INTERVAL: int = PatchOutputConfig.model_fields["checkpoint_interval"].default
+"""Steps between two checkpoints of a patch run unless the case's ``[output]
 checkpoint_interval`` says otherwise (the schema's default)."""
 
 
@@ -328,7 +328,7 @@ class PatchRunModel:
         run = case.run
         self.dt = run.end_time / run.steps
         self.output_steps = frozenset(
-            np.linspace(0, run.steps, run.outputs).round().astype(int).tolist()
+            np.linspace(0, run.steps, case.output.count).round().astype(int).tolist()
         )
         self._stopped_row: list[float] | None = None
 
@@ -433,12 +433,12 @@ def patch_simulation(
 ) -> Simulation:
     """The :class:`Simulation` of one patch run (no sweep) into ``out``: a
     :class:`PatchRunModel`, outputs offered every step, checkpoints every
-    ``checkpoint_interval`` steps (None: the case's ``run.checkpoint_interval``), the end
+    ``checkpoint_interval`` steps (None: the case's ``output.checkpoint_interval``), the end
     at ``run.end_time`` or after ``max_steps`` steps (None: the case's ``run.max_steps``,
     unset: no limit); it raises :class:`PatchRunError` when a step fails."""
     model = PatchRunModel(case, label, base)
     if checkpoint_interval is None:
-        checkpoint_interval = case.run.checkpoint_interval
+        checkpoint_interval = case.output.checkpoint_interval
     if max_steps is None:
         max_steps = case.run.max_steps
     return Simulation(

@@ -4,7 +4,7 @@ Each run of a case (a sweep: each labelled case) steps the 1D model
 (:class:`~smcsim.rheometer.model.RheometerStepper`) in the
 :class:`~smcsim.simulation.loop.Simulation` loop as :class:`RheometerRunModel`: one history
 row per step (the row at t = 0 included), no field files, HDF5 checkpoints every
-``run.checkpoint_interval`` steps in ``checkpoints/``; ``restart=True`` continues from the
+``output.checkpoint_interval`` steps in ``checkpoints/``; ``restart=True`` continues from the
 newest one (the same rows as the uninterrupted run), Ctrl-C writes the history so far and
 a solver failure keeps it (the run's ``error``).
 """
@@ -25,7 +25,7 @@ from smcsim import __version__
 from smcsim.io.checkpoint import latest_checkpoint
 from smcsim.io.plots import plot_rheometer_history, plot_rheometer_sweep
 from smcsim.io.results import CHECKPOINT_FOLDER
-from smcsim.io.schema import RheometerCase, RheometerRunConfig
+from smcsim.io.schema.rheometer import RheometerCase, RheometerOutputConfig
 from smcsim.io.writers import write_csv, write_json
 from smcsim.orientation import initial_state
 from smcsim.press import ControllerState
@@ -56,8 +56,8 @@ __all__ = [
     "write_rheometer_results",
 ]
 
-CHECKPOINT_INTERVAL: int = RheometerRunConfig.model_fields["checkpoint_interval"].default
-"""Steps between two checkpoints of a rheometer run unless the case's ``[run]
+CHECKPOINT_INTERVAL: int = RheometerOutputConfig.model_fields["checkpoint_interval"].default
+"""Steps between two checkpoints of a rheometer run unless the case's ``[output]
 checkpoint_interval`` says otherwise (the schema's default); a checkpoint is ~10 kB at 50
 cells."""
 
@@ -91,12 +91,12 @@ def build_rheometer_setup(case: RheometerCase) -> RheometerSetup:
     charge is always compressible) unless the case sets ``damping_gain``."""
     press = press_from_config(case.press, default_damping=COMPRESSIBLE_DAMPING)
     thermal = thermal_from_material(case.material)
-    fibers = case.fibers
+    fibers, orientation = case.fibers, case.orientation
     return RheometerSetup(
         mold_length=case.mold.length,
         width=case.mold.width,
-        stack_length=case.charge.length,
-        initial_gap=case.charge.thickness,
+        stack_length=case.stack_length,
+        initial_gap=case.initial_gap,
         press=press,
         density=case.material.density,
         viscosity=case.material.viscosity,
@@ -109,15 +109,15 @@ def build_rheometer_setup(case: RheometerCase) -> RheometerSetup:
         shear_number=fibers.shear_number,
         interaction_coefficient=fibers.interaction_coefficient,
         initial_orientation=initial_state(fibers.initial_orientation),
-        orientation_model=None if fibers.orientation_model == "none" else fibers.orientation_model,
-        closure=fibers.closure,
-        orientation_parameters=dict(fibers.parameters),
+        orientation_model=None if orientation.model == "none" else orientation.model,
+        closure=orientation.closure,
+        orientation_parameters=dict(orientation.parameters),
         shape_factor=fibers.xi,
         thermal=thermal,
         mold_temperature=case.mold.temperature,
-        initial_temperature=case.charge.temperature,
-        sensors=tuple(case.sensors),
-        cells=case.run.cells,
+        initial_temperature=case.stack.temperature,
+        sensors=case.sensor_positions,
+        cells=case.cells,
         time_step=case.run.time_step,
         final_gap=case.run.final_gap,
         end_time=case.run.end_time,
@@ -252,7 +252,7 @@ class RheometerRunModel:
         return {
             "label": self.label,
             "case": self.case.model_dump(mode="json"),
-            "sensor_positions_m": list(self.case.sensors),
+            "sensor_positions_m": list(self.case.sensor_positions),
             **self.history(rows).summary,
         }
 
@@ -263,8 +263,12 @@ class RheometerRunModel:
 
 
 def _plot_run(label: str, case: RheometerCase, history: RheometerHistory, folder: Path) -> None:
-    plot_rheometer_history(history, case.sensors, folder / "plots" / "rheometer.png", title=label)
-    plot_rheometer_sweep({label: history}, case.sensors, folder / "plots" / "press_data.png")
+    plot_rheometer_history(
+        history, case.sensor_positions, folder / "plots" / "rheometer.png", title=label
+    )
+    plot_rheometer_sweep(
+        {label: history}, case.sensor_positions, folder / "plots" / "press_data.png"
+    )
 
 
 def rheometer_simulation(
@@ -278,14 +282,14 @@ def rheometer_simulation(
 ) -> tuple[Simulation, RheometerRunModel]:
     """The :class:`~smcsim.simulation.loop.Simulation` of one run of ``case`` into the
     folder ``out`` and its model: outputs at the start and the end only
-    (:data:`OUTPUT_INTERVAL`), checkpoints every ``run.checkpoint_interval`` steps, the end
+    (:data:`OUTPUT_INTERVAL`), checkpoints every ``output.checkpoint_interval`` steps, the end
     at ``run.end_time`` (or the model's final gap); a solver failure raises
     :class:`RheometerRunError`. ``progress`` gets ``{"time", "gap", "force"}`` after every
     row."""
     model = RheometerRunModel(case, label, plots=plots)
     simulation = Simulation(
         model, Path(out), case.model_dump(), output_interval=OUTPUT_INTERVAL,
-        checkpoint_interval=case.run.checkpoint_interval, end_time=case.run.end_time,
+        checkpoint_interval=case.output.checkpoint_interval, end_time=case.run.end_time,
         restart=restart, progress=progress, error_type=RheometerRunError,
     )  # fmt: skip
     return simulation, model
@@ -354,7 +358,7 @@ def _summary(run: RheometerRun) -> dict:
         "case": run.case.model_dump(mode="json"),
         "wall_time_s": run.wall_time_s,
         "error": run.error,
-        "sensor_positions_m": list(run.case.sensors),
+        "sensor_positions_m": list(run.case.sensor_positions),
         **run.history.summary,
     }
 
@@ -381,7 +385,7 @@ def write_rheometer_results(runs: Sequence[RheometerRun], out_dir: str | Path) -
         write_json(out / "summary.json", {"smcsim_version": __version__, "runs": summaries})
         plot_rheometer_sweep(
             {run.label: run.history for run in runs},
-            runs[0].case.sensors,
+            runs[0].case.sensor_positions,
             out / "plots" / "sweep.png",
         )
     return summaries
