@@ -134,9 +134,9 @@ def test_cell_list_degenerate_sets():
 @pytest.mark.parametrize(
     ("arguments", "message"),
     [
-        ((0.0, 0.0), r"SegmentNeighbours.cutoff = 0.0 is outside the allowed range \(0, inf\)"),
-        ((np.nan, 0.0), r"SegmentNeighbours.cutoff = nan"),
-        ((1.0, -0.1), r"SegmentNeighbours.skin = -0.1 is outside the allowed range \[0, inf\)"),
+        ((0.0, 0.0), r"^SegmentNeighbours\.cutoff = 0\.0 m: zero \(expected > 0 m\)$"),
+        ((np.nan, 0.0), r"^SegmentNeighbours\.cutoff = nan m: not a number"),
+        ((1.0, -0.1), r"^SegmentNeighbours\.skin = -0\.1 m: negative \(expected >= 0 m\)$"),
     ],
 )
 def test_segment_neighbours_rejects_bad_parameters(arguments, message):
@@ -146,13 +146,15 @@ def test_segment_neighbours_rejects_bad_parameters(arguments, message):
 
 def test_segment_neighbours_rejects_bad_arrays():
     neighbours = SegmentNeighbours(1.0)
-    with pytest.raises(ValueError, match=r"midpoints must have shape \(S, 3\)"):
+    with pytest.raises(
+        ValueError, match=r"^midpoints\.shape = \(4, 2\): wrong shape \(expected \(S, 3\)\)$"
+    ):
         neighbours.pairs(np.zeros((4, 2)), np.zeros(4, dtype=int))
-    with pytest.raises(ValueError, match="midpoints must be finite"):
+    with pytest.raises(ValueError, match=r"^midpoints\[0, 0\] = nan m: not a number"):
         neighbours.pairs(np.full((2, 3), np.nan), np.zeros(2, dtype=int))
-    with pytest.raises(ValueError, match=r"segment_bundle must be an integer array of shape"):
+    with pytest.raises(ValueError, match=r"^segment_bundle\.dtype = 'float64': not integers"):
         neighbours.pairs(np.zeros((4, 3)), np.zeros(4))
-    with pytest.raises(ValueError, match=r"shape \(4,\)"):
+    with pytest.raises(ValueError, match=r"^segment_bundle\.shape = \(3,\): .*\(expected \(4,\)\)"):
         neighbours.pairs(np.zeros((4, 3)), np.zeros(3, dtype=int))
 
 
@@ -294,17 +296,17 @@ def test_segment_pairs_degenerate_sets():
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        ({"starts": np.zeros((4, 2))}, r"starts must have shape \(S, 3\), got \(4, 2\)"),
-        ({"ends": np.zeros((3, 3))}, r"ends must have shape \(4, 3\), got \(3, 3\)"),
-        ({"starts": np.full((4, 3), np.nan)}, r"starts must be finite, got \[nan, nan, nan\]"),
-        ({"ends": np.full((4, 3), np.inf)}, "ends must be finite"),
-        ({"segment_bundle": np.zeros(4)}, r"segment_bundle must be an integer array of shape"),
-        ({"segment_bundle": np.zeros(3, int)}, r"shape \(4,\)"),
-        ({"reach": -0.1}, r"SegmentNeighbours.reach = -0.1 is outside the allowed range \[0, inf"),
-        ({"reach": np.nan}, r"SegmentNeighbours.reach = nan is outside the allowed range"),
-        ({"reach": np.inf}, r"SegmentNeighbours.reach = inf"),
-        ({"reach": "1"}, r"SegmentNeighbours.reach = '1' must be a real number"),
-        ({"reach": True}, r"SegmentNeighbours.reach = True must be a real number"),
+        ({"starts": np.zeros((4, 2))}, r"^starts\.shape = \(4, 2\): .*\(expected \(S, 3\)\)$"),
+        ({"ends": np.zeros((3, 3))}, r"^ends\.shape = \(3, 3\): .*\(expected \(4, 3\)\)$"),
+        ({"starts": np.full((4, 3), np.nan)}, r"^starts\[0, 0\] = nan m: not a number"),
+        ({"ends": np.full((4, 3), np.inf)}, r"^ends\[0, 0\] = inf m: not finite"),
+        ({"segment_bundle": np.zeros(4)}, r"^segment_bundle\.dtype = 'float64': not integers"),
+        ({"segment_bundle": np.zeros(3, int)}, r"^segment_bundle\.shape = .*\(expected \(4,\)\)"),
+        ({"reach": -0.1}, r"^SegmentNeighbours\.reach = -0\.1 m: negative \(expected >= 0 m\)$"),
+        ({"reach": np.nan}, r"^SegmentNeighbours\.reach = nan m: not a number"),
+        ({"reach": np.inf}, r"^SegmentNeighbours\.reach = inf m: not finite"),
+        ({"reach": "1"}, r"^SegmentNeighbours\.reach = '1': not a real number"),
+        ({"reach": True}, r"^SegmentNeighbours\.reach = True: not a real number"),
     ],
 )
 def test_segment_pairs_reject_bad_input(change, message):

@@ -26,6 +26,14 @@ from smcsim.bundles.generation import BundleSpec, generate_bundles
 from smcsim.bundles.stepping import BundleStepper
 from smcsim.geometry.charges import Stack
 from smcsim.orientation import cox_aspect_ratio, jeffery_angle
+from smcsim.orientation.flows import (
+    planar_elongation,
+    planar_elongation_gradient,
+    simple_shear,
+    simple_shear_gradient,
+    uniaxial_elongation,
+    uniaxial_elongation_gradient,
+)
 
 AREA_02 = np.pi * 0.1e-3**2  # equivalent diameter 0.2 mm
 
@@ -104,13 +112,19 @@ def test_uncut_bundles_lie_wholly_inside_and_too_long_ones_are_an_error():
     assert np.all(bundles.nodes >= 0.0) and np.all(bundles.nodes <= [0.05, 0.05, 0.005])
     np.testing.assert_allclose(bundles.bundle_lengths(), 0.01, rtol=1e-12)
     long = BundleSpec(length=0.2, elements=4, volume_fraction=0.01, area=AREA_02, cut=False)
-    with pytest.raises(ValueError, match="diagonal"):
+    with pytest.raises(
+        ValueError,
+        match=r"^BundleSpec\.length = 0\.2 m: exceeds the diagonal of stack 0 and cut = False "
+        r"\(expected in \(0, 0\.0708872\] m, or cut = True\)$",
+    ):
         generate_bundles([_stack()], long, seed=0)
 
 
 def test_unreachable_volume_fraction_is_an_error():
     spec = BundleSpec(length=0.025, elements=1, volume_fraction=1e-6, area=AREA_02)
-    with pytest.raises(ValueError, match="volume_fraction"):
+    with pytest.raises(
+        ValueError, match=r"^BundleSpec\.volume_fraction = 1e-06: stack 0 .* \(expected in \["
+    ):
         generate_bundles([_stack((0.001, 0.001, 0.001))], spec, seed=0)
 
 
@@ -407,6 +421,33 @@ def test_grid_sequence_interpolates_in_time_and_reports_uncovered_points():
     assert u[0, 0] == pytest.approx(1.5)
     assert eta[0] == pytest.approx(2e5)
     assert covered.tolist() == [True, False, False]
+    viscosity = np.where(active, 2e5, 0.0)  # inactive cells may hold any viscosity
+    GridVelocitySequence(**{"origin": (0, 0, 0), "spacing": (1e-3, 1e-3, 1e-3),
+                            "times": np.array([0.0, 1.0]), "velocity": velocity,
+                            "active": active, "viscosity": viscosity})  # fmt: skip
+    viscosity[1, 2, 3, 1] = -1.0
+    grid = {"origin": (0, 0, 0), "spacing": (1e-3, 1e-3, 1e-3), "times": np.array([0.0, 1.0]),
+            "velocity": velocity, "active": active, "viscosity": 2e5}  # fmt: skip
+    for change, message in [
+        (
+            {"times": np.array([0.0, 0.0])},
+            r"^GridVelocitySequence\.times\[1\] - GridVelocitySequence\.times\[0\] = 0\.0 s: "
+            r"not increasing \(expected > 0 s\)$",
+        ),
+        (
+            {"velocity": velocity[..., :2]},
+            r"^GridVelocitySequence\.velocity\.shape = \(2, 8, 8, 4, 2\): wrong shape "
+            r"\(expected \(2, nx, ny, nz, 3\)\)$",
+        ),
+        ({"active": active[:1]}, r"^GridVelocitySequence\.active\.shape = \(1, 8, 8, 4\)"),
+        (
+            {"viscosity": viscosity},
+            r"^GridVelocitySequence\.viscosity\[1, 2, 3, 1\] = -1\.0 Pa s: negative "
+            r"\(expected > 0 Pa s\)$",
+        ),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            GridVelocitySequence(**(grid | change))
 
 
 def test_bundles_reject_bad_arrays():
@@ -468,8 +509,12 @@ def test_reordered_bundles_keep_their_geometry_and_spatial_order_sorts_cells():
     first = shuffled.nodes[shuffled.offsets[1] : shuffled.offsets[2]]
     original = bundles.nodes[bundles.offsets[order[1]] : bundles.offsets[order[1] + 1]]
     np.testing.assert_array_equal(first, original)
-    with pytest.raises(ValueError, match="permutation"):
+    count = bundles.bundle_count
+    with pytest.raises(ValueError, match=rf"^order\.shape = \({count - 1},\): wrong shape"):
         reordered(bundles, order[:-1])
+    twice = np.concatenate([order[:-1], order[:1]])
+    with pytest.raises(ValueError, match=r"^sorted\(order\)\[\d+\] = \d+: not a permutation"):
+        reordered(bundles, twice)
     points = np.random.default_rng(1).random((500, 3))
     cells = np.floor((points[spatial_order(points, 0.25)] - points.min(axis=0)) / 0.25)
     keys = (cells[:, 0] * 10 + cells[:, 1]) * 10 + cells[:, 2]
@@ -541,3 +586,31 @@ def test_a_kinked_stiff_bundle_straightens_in_resting_paste_and_a_thread_does_no
             assert energies[-1] < 0.05 * energies[0]
         else:
             np.testing.assert_allclose(state.nodes, nodes, atol=1e-12)
+
+
+def test_homogeneous_bundle_flows_take_the_orientation_gradients():
+    """The bundles' homogeneous flows use the one definition of each gradient in
+    smcsim.orientation.flows (also for zero and negative rates), and their velocity at the
+    points is ``u = L (x - center)``."""
+    points = np.random.default_rng(5).standard_normal((6, 3))
+    center = (0.1, -0.2, 0.3)
+    for rate in (2.0, -0.5, 0.0):
+        shear = SimpleShear(shear_rate=rate, viscosity=1.0, y0=0.2)
+        planar = PlanarElongation(rate=rate, viscosity=1.0, center=center)
+        uniaxial = UniaxialElongation(rate=rate, viscosity=1.0, center=center)
+        assert np.array_equal(shear.velocity_gradient(0.0), simple_shear_gradient(rate))
+        assert np.array_equal(planar.velocity_gradient(0.0), planar_elongation_gradient(rate))
+        L = uniaxial_elongation_gradient(rate)
+        assert np.array_equal(uniaxial.velocity_gradient(0.0), L)
+        np.testing.assert_array_equal(uniaxial.velocity(points, 0.0), (points - center) @ L.T)
+        np.testing.assert_allclose(
+            shear.velocity(points, 0.0), (points - (0.0, 0.2, 0.0)) @ simple_shear_gradient(rate).T
+        )
+    assert np.array_equal(
+        SimpleShear(shear_rate=2.0, viscosity=1.0).velocity_gradient(0.0),
+        simple_shear(2.0).velocity_gradient,
+    )
+    assert np.array_equal(planar_elongation_gradient(1.5), planar_elongation(1.5).velocity_gradient)
+    assert np.array_equal(
+        uniaxial_elongation_gradient(1.5), uniaxial_elongation(1.5).velocity_gradient
+    )

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smcsim._parallel import batch_threads
+from smcsim.core import validate
 
 __all__ = ["bending_forces", "enforce_lengths", "solve_chains"]
 
@@ -157,8 +158,7 @@ def solve_chains(
         axial_stiffness: (B,) ``E A`` of each bundle (N).
         dt: step (s, > 0).
     """
-    if not dt > 0.0:
-        raise ValueError(f"dt = {dt!r} is outside the allowed range (0, inf)")
+    validate.positive("dt", dt, "s")
     with batch_threads(len(nodes)):
         return _solve_chains(
             np.ascontiguousarray(offsets, dtype=np.int64),

@@ -176,7 +176,7 @@ class Bundles:
 def concatenate(parts: list[Bundles]) -> Bundles:
     """One :class:`Bundles` holding the bundles of ``parts`` in order."""
     if not parts:
-        raise ValueError("concatenate needs at least one Bundles")
+        raise validate.error("len(parts)", 0, "no Bundles", ">= 1")
     node_counts = np.concatenate([np.diff(part.offsets) for part in parts])
     offsets = np.zeros(node_counts.size + 1, dtype=np.int64)
     np.cumsum(node_counts, out=offsets[1:])
@@ -230,8 +230,7 @@ def spatial_order(points: ArrayLike, cell_size: float) -> NDArray[np.int64]:
     neighbours in memory, which the contact kernels (random access per pair) need: at 1e6
     segments, sorted segments cut the contact search and forces from 2.1 s to 1.2 s."""
     points = np.asarray(points, dtype=float)
-    if not cell_size > 0.0:
-        raise ValueError(f"cell_size = {cell_size!r} is outside the allowed range (0, inf)")
+    validate.positive("cell_size", cell_size, "m")
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64)
     cell = np.floor((points - points.min(axis=0)) / cell_size).astype(np.int64)
@@ -240,11 +239,18 @@ def spatial_order(points: ArrayLike, cell_size: float) -> NDArray[np.int64]:
 
 def reordered(bundles: Bundles, order: ArrayLike) -> Bundles:
     """The bundles in the order ``order`` (a permutation of the bundle numbers)."""
-    order = np.asarray(order, dtype=np.int64)
-    if order.shape != (bundles.bundle_count,) or np.any(
-        np.sort(order) != np.arange(bundles.bundle_count)
-    ):
-        raise ValueError("order must be a permutation of the bundle numbers")
+    order = validate.array_shape(
+        "order", np.asarray(order, dtype=np.int64), (bundles.bundle_count,)
+    )
+    missing = np.sort(order) != np.arange(bundles.bundle_count)
+    if np.any(missing):
+        first = int(np.argmax(missing))
+        raise validate.error(
+            f"sorted(order)[{first}]",
+            int(np.sort(order)[first]),
+            "not a permutation of the bundle numbers",
+            f"{first}: each bundle number 0 .. {bundles.bundle_count - 1} once",
+        )
     counts = np.diff(bundles.offsets)
     node_index = _ranges(bundles.offsets[order], counts[order])
     segment_offsets = bundles.offsets - np.arange(bundles.bundle_count + 1)

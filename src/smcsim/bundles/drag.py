@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 
 from smcsim._parallel import batch_threads
 from smcsim._registry import Registry
+from smcsim.core import validate
 
 __all__ = [
     "RESISTANCE_LAWS",
@@ -305,15 +306,12 @@ def _grid_spread(points, radius, origin, spacing, active, forces, weight_sum, ou
 
 
 def _grid_arguments(points, radius, origin, spacing, active):
-    points = np.ascontiguousarray(points, dtype=float)
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise ValueError(f"points must have shape (n, 3), got {points.shape}")
+    points = np.ascontiguousarray(validate.array_shape("points", points, ("n", 3)), dtype=float)
     radius = np.ascontiguousarray(np.broadcast_to(radius, (len(points),)), dtype=float)
-    if np.any(~(radius > 0.0)):
-        raise ValueError("radius (the kernel length l) must be > 0 at every point")
-    active = np.ascontiguousarray(active, dtype=np.bool_)
-    if active.ndim != 3:
-        raise ValueError(f"active must have shape (nx, ny, nz), got {active.shape}")
+    validate.in_range("radius", radius, lower=0.0, upper=np.inf, lower_closed=False, unit="m")
+    active = validate.array_shape(
+        "active", np.ascontiguousarray(active, dtype=np.bool_), ("nx", "ny", "nz")
+    )
     return (
         points,
         radius,
@@ -348,9 +346,9 @@ def grid_sample(
     points, radius, origin, spacing, active = _grid_arguments(
         points, radius, origin, spacing, active
     )
-    values = np.ascontiguousarray(values, dtype=float)
-    if values.ndim != 4 or values.shape[:3] != active.shape:
-        raise ValueError(f"values must have shape {active.shape} + (c,), got {values.shape}")
+    values = validate.array_shape(
+        "values", np.ascontiguousarray(values, dtype=float), (*active.shape, "c")
+    )
     with batch_threads(len(points)):
         return _grid_sample(points, radius, origin, spacing, active, values)
 
@@ -381,9 +379,7 @@ def grid_spread(
     points, radius, origin, spacing, active = _grid_arguments(
         points, radius, origin, spacing, active
     )
-    forces = np.ascontiguousarray(forces, dtype=float)
-    if forces.shape != points.shape:
-        raise ValueError(f"forces must have shape {points.shape}, got {forces.shape}")
+    forces = validate.array_shape("forces", np.ascontiguousarray(forces, dtype=float), points.shape)
     if weight_sum is None:
         ones = np.ones((*active.shape, 1))
         _, weight_sum = grid_sample(points, radius, origin, spacing, active, ones)

@@ -7,7 +7,9 @@ field at the nodes; :class:`GridVelocitySequence` averages cell values with the 
 neighbourhood weights of thesis 5.16 and 5.17 (:func:`smcsim.bundles.drag.grid_sample`) and
 interpolates linearly in time between frames.
 
-Analytic fields (``x0, y0`` the centre, rates in 1/s):
+Analytic fields (``x0, y0`` the centre, rates in 1/s); the homogeneous ones take their
+velocity gradient ``L`` from :mod:`smcsim.orientation.flows`, the one definition of each,
+and evaluate ``v = L (x - center)`` at the points:
 
 - :class:`SimpleShear`: ``v = gamma_dot (y - y0) e_x``;
 - :class:`PlanarElongation`: ``v = eps_dot ((x - x0) e_x - (y - y0) e_y)``;
@@ -31,6 +33,11 @@ from numpy.typing import NDArray
 from smcsim.bundles.drag import grid_sample
 from smcsim.core import validate
 from smcsim.geometry.mold import Mold
+from smcsim.orientation.flows import (
+    planar_elongation_gradient,
+    simple_shear_gradient,
+    uniaxial_elongation_gradient,
+)
 
 __all__ = [
     "Flow",
@@ -94,9 +101,7 @@ class SimpleShear(Flow):
         return v
 
     def velocity_gradient(self, time):
-        L = np.zeros((3, 3))
-        L[0, 1] = self.shear_rate
-        return L
+        return simple_shear_gradient(self.shear_rate)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -116,7 +121,7 @@ class PlanarElongation(Flow):
         )
 
     def velocity_gradient(self, time):
-        return np.diag([self.rate, -self.rate, 0.0])
+        return planar_elongation_gradient(self.rate)
 
     def velocity(self, points, time):
         return (points - np.asarray(self.center)) @ self.velocity_gradient(time).T
@@ -141,7 +146,7 @@ class UniaxialElongation(Flow):
         )
 
     def velocity_gradient(self, time):
-        return np.diag([self.rate, -0.5 * self.rate, -0.5 * self.rate])
+        return uniaxial_elongation_gradient(self.rate)
 
     def velocity(self, points, time):
         return (points - np.asarray(self.center)) @ self.velocity_gradient(time).T
@@ -240,33 +245,27 @@ class GridVelocitySequence(Flow):
     _values: NDArray[np.float64] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        times = np.asarray(self.times, dtype=float)
-        if times.ndim != 1 or times.size < 1 or np.any(np.diff(times) <= 0.0):
-            raise ValueError("GridVelocitySequence.times must be a non-empty increasing array")
-        velocity = np.asarray(self.velocity, dtype=float)
-        if velocity.ndim != 5 or velocity.shape[0] != times.size or velocity.shape[4] != 3:
-            raise ValueError(
-                f"GridVelocitySequence.velocity must have shape ({times.size}, nx, ny, nz, 3), "
-                f"got {velocity.shape}"
-            )
-        active = np.asarray(self.active, dtype=bool)
-        if active.shape != velocity.shape[:4]:
-            raise ValueError(
-                f"GridVelocitySequence.active must have shape {velocity.shape[:4]}, "
-                f"got {active.shape}"
-            )
+        times = validate.increasing("GridVelocitySequence.times", self.times, "s")
+        if times.size < 1:
+            raise validate.error("len(GridVelocitySequence.times)", 0, "empty", "at least one time")
+        velocity = validate.array_shape(
+            "GridVelocitySequence.velocity",
+            np.asarray(self.velocity, dtype=float),
+            (times.size, "nx", "ny", "nz", 3),
+        )
+        active = validate.array_shape(
+            "GridVelocitySequence.active", np.asarray(self.active, dtype=bool), velocity.shape[:4]
+        )
         viscosity = np.broadcast_to(np.asarray(self.viscosity, dtype=float), active.shape)
-        if np.any(~(viscosity[active] > 0.0)):
-            raise ValueError("GridVelocitySequence.viscosity must be > 0 in the active cells")
+        validate.positive(
+            "GridVelocitySequence.viscosity", np.where(active, viscosity, 1.0), "Pa s"
+        )
         for name in ("lower", "upper"):
             value = getattr(self, name)
             if value is not None:
-                value = np.asarray(value, dtype=float)
-                if value.shape != times.shape:
-                    raise ValueError(
-                        f"GridVelocitySequence.{name} must have shape {times.shape}, "
-                        f"got {value.shape}"
-                    )
+                value = validate.array_shape(
+                    f"GridVelocitySequence.{name}", np.asarray(value, dtype=float), times.shape
+                )
                 object.__setattr__(self, name, value)
         values = np.concatenate([velocity, viscosity[..., None]], axis=4)
         object.__setattr__(self, "times", times)

@@ -194,11 +194,11 @@ def generate_bundles(
     """
     stacks = list(stacks)
     if not stacks:
-        raise ValueError("generate_bundles needs at least one stack")
+        raise validate.error("len(stacks)", 0, "no stack", "at least one stack")
     spec_list = [specs] * len(stacks) if isinstance(specs, BundleSpec) else list(specs)
     if len(spec_list) != len(stacks):
-        raise ValueError(
-            f"specs has {len(spec_list)} entries; expected 1 or one per stack ({len(stacks)})"
+        raise validate.error(
+            "len(specs)", len(spec_list), "not one per stack", f"1 or {len(stacks)}, one per stack"
         )
     rng = np.random.default_rng(seed)
     node_parts, counts, rest_parts, props = [], [], [], []
@@ -211,17 +211,20 @@ def generate_bundles(
         element = spec.length / spec.elements
         diagonal = float(np.linalg.norm(high - low))
         if not spec.cut and spec.length > diagonal:
-            raise ValueError(
-                f"BundleSpec.length = {spec.length!r} m exceeds the diagonal {diagonal:.6g} m "
-                f"of stack {number} and cut = False; the allowed range is (0, {diagonal:.6g}]"
-                " (or allow cutting)"
+            raise validate.error(
+                "BundleSpec.length",
+                spec.length,
+                f"exceeds the diagonal of stack {number} and cut = False",
+                f"in (0, {diagonal:.6g}] m, or cut = True",
+                "m",
             )
         if spec.area * element > target:
-            raise ValueError(
-                f"BundleSpec.volume_fraction = {spec.volume_fraction!r} of stack {number} "
-                f"({stack_volume:.6g} m^3) is below one element's volume "
-                f"{spec.area * element:.6g} m^3; the allowed range is "
-                f"[{spec.area * element / stack_volume:.6g}, 1)"
+            raise validate.error(
+                "BundleSpec.volume_fraction",
+                spec.volume_fraction,
+                f"stack {number} ({stack_volume:.6g} m^3) holds less than one element "
+                f"({spec.area * element:.6g} m^3)",
+                f"in [{spec.area * element / stack_volume:.6g}, 1)",
             )
         volume, placements = 0.0, 0
         while volume < target:

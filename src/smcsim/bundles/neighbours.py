@@ -51,6 +51,7 @@ from smcsim.bundles.segment_list import (
     _segment_shell_pass,
     _segment_tables,
 )
+from smcsim.core import validate
 
 __all__ = ["SegmentNeighbours"]
 
@@ -72,26 +73,17 @@ class _SegmentList(NamedTuple):
 
 
 def _segment_bundle(segment_bundle: ArrayLike, count: int) -> NDArray[np.int64]:
-    bundle = np.asarray(segment_bundle)
-    if bundle.shape != (count,) or not np.issubdtype(bundle.dtype, np.integer):
-        raise ValueError(
-            f"segment_bundle must be an integer array of shape ({count},), got "
-            f"{bundle.dtype} {bundle.shape}"
-        )
-    return np.ascontiguousarray(bundle, dtype=np.int64)
+    """The bundle of each of ``count`` segments as a C-contiguous int64 array (count,)."""
+    return validate.integer_array("segment_bundle", segment_bundle, (count,))
 
 
 def _end_points(name: str, points: ArrayLike, shape: tuple[int, int] | None):
-    points = np.ascontiguousarray(points, dtype=float)
-    if points.ndim != 2 or points.shape[1] != 3 or (shape is not None and points.shape != shape):
-        want = "(S, 3)" if shape is None else f"{shape}"
-        raise ValueError(f"{name} must have shape {want}, got {points.shape}")
-    if not np.all(np.isfinite(points)):
-        bad = points[~np.isfinite(points).all(axis=1)][0]
-        raise ValueError(f"{name} must be finite, got {bad.tolist()}")
+    """``points`` as a finite float64 array (S, 3) (of ``shape`` if given), S at most
+    ``_MAX_SEGMENTS``."""
+    points = validate.finite_array(name, points, ("S", 3) if shape is None else shape, "m")
     if len(points) > _MAX_SEGMENTS:
-        raise ValueError(
-            f"{name} has {len(points)} segments; the allowed range is <= {_MAX_SEGMENTS}"
+        raise validate.error(
+            f"len({name})", len(points), "too many segments", f"<= {_MAX_SEGMENTS}"
         )
     return points
 
@@ -114,16 +106,8 @@ class SegmentNeighbours:
     """
 
     def __init__(self, cutoff: float, skin: float = 0.0) -> None:
-        cutoff = float(cutoff)
-        skin = float(skin)
-        if not (np.isfinite(cutoff) and cutoff > 0.0):
-            raise ValueError(
-                f"SegmentNeighbours.cutoff = {cutoff!r} is outside the allowed range (0, inf)"
-            )
-        if not (np.isfinite(skin) and skin >= 0.0):
-            raise ValueError(
-                f"SegmentNeighbours.skin = {skin!r} is outside the allowed range [0, inf)"
-            )
+        cutoff = validate.positive("SegmentNeighbours.cutoff", cutoff, "m")
+        skin = validate.non_negative("SegmentNeighbours.skin", skin, "m")
         self._cutoff = cutoff
         self._skin = skin
         self.rebuilds = 0
@@ -177,13 +161,7 @@ class SegmentNeighbours:
         count = len(starts)
         ends = _end_points("ends", ends, starts.shape)
         bundle = _segment_bundle(segment_bundle, count)
-        if isinstance(reach, bool) or not isinstance(reach, int | float | np.number):
-            raise ValueError(f"SegmentNeighbours.reach = {reach!r} must be a real number")
-        reach = float(reach)
-        if not (np.isfinite(reach) and reach >= 0.0):
-            raise ValueError(
-                f"SegmentNeighbours.reach = {reach!r} is outside the allowed range [0, inf)"
-            )
+        reach = validate.non_negative("SegmentNeighbours.reach", reach, "m")
         with batch_threads(count):
             stored = self._segments
             if self._segments_need_build(starts, ends, bundle, reach):
@@ -277,23 +255,9 @@ class SegmentNeighbours:
         ``midpoints`` (S, 3) in m, ``segment_bundle`` (S,) the bundle of each segment. The
         pairs come grouped by cells, not sorted.
         """
-        midpoints = np.ascontiguousarray(midpoints, dtype=float)
-        if midpoints.ndim != 2 or midpoints.shape[1] != 3:
-            raise ValueError(f"midpoints must have shape (S, 3), got {midpoints.shape}")
-        if not np.all(np.isfinite(midpoints)):
-            raise ValueError("midpoints must be finite")
+        midpoints = _end_points("midpoints", midpoints, None)
         count = len(midpoints)
-        if count > _MAX_SEGMENTS:
-            raise ValueError(
-                f"midpoints has {count} segments; the allowed range is <= {_MAX_SEGMENTS}"
-            )
-        bundle = np.asarray(segment_bundle)
-        if bundle.shape != (count,) or not np.issubdtype(bundle.dtype, np.integer):
-            raise ValueError(
-                f"segment_bundle must be an integer array of shape ({count},), got "
-                f"{bundle.dtype} {bundle.shape}"
-            )
-        bundle = np.ascontiguousarray(bundle, dtype=np.int64)
+        bundle = _segment_bundle(segment_bundle, count)
         cutoff2 = self._cutoff**2
         with batch_threads(count):
             if self._needs_build(midpoints, bundle):

@@ -41,6 +41,7 @@ from smcsim.bundles.drag import (
 )
 from smcsim.bundles.flows import Flow
 from smcsim.bundles.neighbours import SegmentNeighbours
+from smcsim.core import validate
 
 __all__ = ["BundleState", "BundleStepper", "StepReport"]
 
@@ -97,8 +98,7 @@ class BundleStepper:
         bending: bool = False,
         skin: float = 2.0,
     ) -> None:
-        if not skin >= 0.0:
-            raise ValueError(f"skin = {skin!r} is outside the allowed range [0, inf)")
+        validate.non_negative("BundleStepper.skin", skin, "m")
         self.bundles = bundles
         self.flow = flow
         self.law = resistance_law(resistance) if isinstance(resistance, str) else resistance
@@ -211,8 +211,7 @@ class BundleStepper:
 
     def step(self, state: BundleState, dt: float) -> tuple[BundleState, StepReport]:
         """Advance ``state`` by ``dt`` (s); returns the new state and the step's report."""
-        if not dt > 0.0:
-            raise ValueError(f"dt = {dt!r} is outside the allowed range (0, inf)")
+        validate.positive("dt", dt, "s")
         nodes = state.nodes
         velocity, viscosity, drag, resistance, uncovered = self.node_forces(state)
         rhs = np.einsum("nij,nj->ni", drag, velocity)
