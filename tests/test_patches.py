@@ -407,3 +407,47 @@ def test_fixed_nodes_of_a_planar_patch_are_not_held_twice_along_z():
     mesh = rectangle(2e-3, 1e-3, 2, 1)
     model = PatchModel(mesh, PatchMaterial(), fixed(mesh.node_set("left")))
     assert model.basis.prescribed.size == 3 * 2 + 4  # left fixed, the others held in z
+
+
+@pytest.mark.parametrize(
+    ("build", "message"),
+    [
+        (
+            lambda: TimeTable((0.0, 1.0, 1.0), (0.0, 1.0, 2.0)),
+            r"^TimeTable\.times\[2\] - TimeTable\.times\[1\] = 0\.0 s: not increasing "
+            r"\(expected > 0 s\)$",
+        ),
+        (
+            lambda: TimeTable((0.0, 1.0), (0.0,)),
+            r"^TimeTable\.values\.shape = \(1,\): wrong shape \(expected \(2,\)\)$",
+        ),
+        (
+            lambda: Constraint([0], (0.0, 0.0, 0.0)),
+            r"^Constraint\.direction = \[0\.0, 0\.0, 0\.0\]: zero \(expected a nonzero 3-vector\)$",
+        ),
+        (
+            lambda: Constraint([0], (1.0, 0.0, 0.0), amplitude=np.nan),
+            r"^Constraint\.amplitude = nan m: not a number",
+        ),
+        (
+            lambda: ConstrainedBasis(2, [Constraint([5], (1.0, 0.0, 0.0), name="pull")]),
+            r"^constraints\[0\]\.nodes = 5: outside the mesh, constraint 'pull' "
+            r"\(expected node numbers in \[0, 2\)\)$",
+        ),
+        (
+            lambda: PatchMesh(np.zeros((3, 3)), [[0, 1, 2]], (1.0, 0.0, 0.0)),
+            r"^PatchMesh\.elements\[0\] = \[0, 1, 2\]: degenerate: zero area",
+        ),
+        (
+            lambda: PatchMesh(np.eye(3), [[0, 1, 3]], (1.0, 0.0, 0.0)),
+            r"^PatchMesh\.elements\[0, 2\] = 3: too large \(expected an integer in \[0, 3\)\)$",
+        ),
+        (
+            lambda: rectangle(1e-3, 1e-3, 1, 1).nodes_in_box((0.0, 1.0), (1.0, 0.0)),
+            r"^upper\[1\] = 0\.0 m: below lower \(expected >= lower\[1\] = 1\.0 m\)$",
+        ),
+    ],
+)
+def test_patch_inputs_are_refused_with_name_value_and_range(build, message):
+    with pytest.raises(ValueError, match=message):
+        build()

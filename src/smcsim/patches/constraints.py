@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from smcsim.core import validate
+
 __all__ = ["ConstrainedBasis", "Constraint", "NodalLoad", "TimeTable", "fixed"]
 
 
@@ -33,17 +35,12 @@ class TimeTable:
     values: tuple[float, ...] = (0.0, 1.0)
 
     def __post_init__(self) -> None:
-        times = np.asarray(self.times, dtype=float)
-        values = np.asarray(self.values, dtype=float)
-        if times.ndim != 1 or times.size < 1 or times.shape != values.shape:
-            raise ValueError(
-                f"TimeTable needs times and values of equal length >= 1, got {times.size} "
-                f"and {values.size}"
-            )
-        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(values))):
-            raise ValueError("TimeTable times and values must be finite")
-        if np.any(np.diff(times) <= 0.0):
-            raise ValueError(f"TimeTable times must increase strictly, got {times.tolist()}")
+        times = validate.increasing("TimeTable.times", np.asarray(self.times, dtype=float), "s")
+        if times.size < 1:
+            raise validate.error("len(TimeTable.times)", 0, "empty", "at least one time")
+        values = validate.finite_array(
+            "TimeTable.values", np.asarray(self.values, dtype=float), times.shape
+        )
         object.__setattr__(self, "times", tuple(times.tolist()))
         object.__setattr__(self, "values", tuple(values.tolist()))
 
@@ -56,10 +53,10 @@ class TimeTable:
 
 
 def _unit(direction: Sequence[float], what: str) -> np.ndarray:
-    vector = np.asarray(direction, dtype=float)
+    vector = validate.finite_array(f"{what}.direction", np.asarray(direction, dtype=float), (3,))
     norm = np.linalg.norm(vector)
-    if vector.shape != (3,) or not np.isfinite(norm) or norm == 0.0:
-        raise ValueError(f"{what} direction must be a nonzero 3-vector, got {direction!r}")
+    if not (np.isfinite(norm) and norm > 0.0):
+        raise validate.error(f"{what}.direction", vector, "zero", "a nonzero 3-vector")
     return vector / norm
 
 
@@ -76,8 +73,7 @@ class Constraint:
     def __post_init__(self) -> None:
         object.__setattr__(self, "nodes", np.unique(np.asarray(self.nodes, dtype=np.int64)))
         object.__setattr__(self, "direction", tuple(_unit(self.direction, "Constraint")))
-        if not np.isfinite(self.amplitude):
-            raise ValueError(f"Constraint amplitude = {self.amplitude!r} must be finite")
+        validate.finite("Constraint.amplitude", self.amplitude, "m")
 
     def value(self, time: float) -> float:
         return self.amplitude * self.table(time)
@@ -124,7 +120,12 @@ class ConstrainedBasis:
         membership = np.zeros((node_count, len(constraints)), dtype=bool)
         for index, constraint in enumerate(constraints):
             if constraint.nodes.size and constraint.nodes.max() >= node_count:
-                raise ValueError(f"constraint {constraint.name!r} refers to nodes outside the mesh")
+                raise validate.error(
+                    f"constraints[{index}].nodes",
+                    int(constraint.nodes.max()),
+                    f"outside the mesh, constraint {constraint.name!r}",
+                    f"node numbers in [0, {node_count})",
+                )
             membership[constraint.nodes, index] = True
         frames = np.tile(np.eye(3), (node_count, 1, 1))
         dofs, owners, rows, cols, data = [], [], [], [], []
@@ -140,9 +141,11 @@ class ConstrainedBasis:
             stacked = np.array([constraints[k].direction for k in members])
             if count > 3 or np.linalg.matrix_rank(stacked, tol=1e-8) < count:
                 names = ", ".join(constraints[k].name or str(k) for k in members)
-                raise ValueError(
-                    f"node {int(nodes[0])} has {count} constraints along linearly dependent "
-                    f"directions ({names})"
+                raise validate.error(
+                    f"constraints at node {int(nodes[0])}",
+                    names,
+                    f"{count} constraints along linearly dependent directions",
+                    "at most 3 constraints per node, along independent directions",
                 )
             frame, _ = np.linalg.qr(np.concatenate([stacked.T, np.eye(3)], axis=1)[:, :3])
             frames[nodes] = frame

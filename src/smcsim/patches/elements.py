@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from smcsim.core import validate
 from smcsim.patches.mesh import PatchMesh
 
 __all__ = ["MembraneElements"]
@@ -81,9 +82,12 @@ class MembraneElements:
         determinant = np.linalg.det(jacobian)
         if not np.all(determinant > 0.0):
             bad = int(np.argmin(determinant.min(axis=1)))
-            raise ValueError(
-                f"PatchMesh element {bad} is inverted or degenerate (nodes must run "
-                f"counter-clockwise about the element normal)"
+            raise validate.error(
+                f"PatchMesh.elements[{bad}]",
+                mesh.elements[bad],
+                "inverted or degenerate: the nodes must run counter-clockwise about the "
+                "element normal",
+                "counter-clockwise nodes and a nonzero area",
             )
         inverse = np.linalg.inv(jacobian)  # dr_r/dX_i
         gradients = np.einsum("qkr,eqri->eqki", derivatives, inverse)

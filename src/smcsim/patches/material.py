@@ -66,6 +66,8 @@ from typing import Annotated
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from smcsim.core import validate
+
 __all__ = [
     "FiberProperties",
     "MatrixProperties",
@@ -153,9 +155,12 @@ class PatchMaterial(_Frozen):
     @model_validator(mode="after")
     def _carbon_never_fails(self) -> PatchMaterial:
         if self.carbon.strength is not None:
-            raise ValueError(
-                "carbon.strength: carbon fiber damage is not modelled (thesis 7.2.2); "
-                "leave it unset"
+            raise validate.error(
+                "carbon.strength",
+                self.carbon.strength,
+                "carbon fiber damage is not modelled, thesis 7.2.2",
+                "unset",
+                "Pa",
             )
         return self
 

@@ -47,37 +47,41 @@ class PatchMesh:
     node_sets: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        nodes = np.ascontiguousarray(self.nodes, dtype=float)
+        nodes = validate.finite_array("PatchMesh.nodes", self.nodes, ("n", 3), "m")
         elements = np.ascontiguousarray(self.elements, dtype=np.int64)
-        if nodes.ndim != 2 or nodes.shape[1] != 3 or not np.all(np.isfinite(nodes)):
-            raise ValueError(f"PatchMesh.nodes must be finite with shape (n, 3), got {nodes.shape}")
         if elements.ndim != 2 or elements.shape[1] not in ELEMENT_KINDS or len(elements) == 0:
-            raise ValueError(
-                f"PatchMesh.elements must have shape (e, 3) or (e, 4) with e >= 1, got "
-                f"{elements.shape}"
+            raise validate.error(
+                "PatchMesh.elements.shape",
+                elements.shape,
+                "wrong shape",
+                "(e, 3) or (e, 4) with e >= 1",
             )
-        if elements.min() < 0 or elements.max() >= len(nodes):
-            raise ValueError(
-                f"PatchMesh.elements refer to node {int(elements.max())}, but there are "
-                f"{len(nodes)} nodes (allowed indices 0 ... {len(nodes) - 1})"
-            )
-        directions = np.broadcast_to(
-            np.asarray(self.fiber_directions, dtype=float), (len(elements), 3)
+        validate.integer_array(
+            "PatchMesh.elements", elements, lower=0, upper=len(nodes), upper_closed=False
         )
+        given = np.broadcast_to(np.asarray(self.fiber_directions, dtype=float), (len(elements), 3))
         normals = self.reference_normals(nodes, elements)
-        directions = directions - np.sum(directions * normals, axis=1)[:, None] * normals
+        directions = given - np.sum(given * normals, axis=1)[:, None] * normals
         length = np.linalg.norm(directions, axis=1)
         if not np.all(length > 1e-9):
             bad = int(np.argmin(length))
-            raise ValueError(
-                f"PatchMesh.fiber_directions[{bad}] has no component in the plane of element "
-                f"{bad}: the fiber direction must be tangent to the patch"
+            raise validate.error(
+                f"PatchMesh.fiber_directions[{bad}]",
+                given[bad],
+                f"no component in the plane of element {bad}: the fiber direction must be "
+                "tangent to the patch",
+                "a direction not normal to the element",
             )
         sets = {}
         for name, indices in self.node_sets.items():
             indices = np.unique(np.asarray(indices, dtype=np.int64))
-            if indices.size and (indices.min() < 0 or indices.max() >= len(nodes)):
-                raise ValueError(f"PatchMesh.node_sets[{name!r}] refers to nodes outside the mesh")
+            validate.integer_array(
+                f"PatchMesh.node_sets[{name!r}]",
+                indices,
+                lower=0,
+                upper=len(nodes),
+                upper_closed=False,
+            )
             sets[name] = indices
         object.__setattr__(self, "nodes", nodes)
         object.__setattr__(self, "elements", elements)
@@ -96,7 +100,12 @@ class PatchMesh:
         length = np.linalg.norm(normal, axis=1)
         if not np.all(length > 0.0):
             bad = int(np.argmin(length))
-            raise ValueError(f"PatchMesh element {bad} is degenerate (zero area)")
+            raise validate.error(
+                f"PatchMesh.elements[{bad}]",
+                elements[bad],
+                "degenerate: zero area",
+                "an element of nonzero area",
+            )
         return normal / length[:, None]
 
     @property
@@ -126,13 +135,18 @@ class PatchMesh:
         z unbounded for 2), widened by ``tolerance`` m."""
         lower = np.asarray(lower, dtype=float)
         upper = np.asarray(upper, dtype=float)
-        if lower.shape != upper.shape or lower.shape not in ((2,), (3,)):
-            raise ValueError(
-                f"a node box needs lower and upper corners of 2 or 3 components, got "
-                f"{lower.tolist()} and {upper.tolist()}"
-            )
+        if lower.shape not in ((2,), (3,)):
+            raise validate.error("lower.shape", lower.shape, "wrong shape", "(2,) or (3,)")
+        validate.array_shape("upper", upper, lower.shape)
         if np.any(upper < lower):
-            raise ValueError(f"node box upper {upper.tolist()} is below lower {lower.tolist()}")
+            i = int(np.argmax(upper < lower))
+            raise validate.error(
+                f"upper[{i}]",
+                float(upper[i]),
+                "below lower",
+                f">= lower[{i}] = {float(lower[i])!r} m",
+                "m",
+            )
         k = lower.size
         inside = np.all(
             (self.nodes[:, :k] >= lower - tolerance) & (self.nodes[:, :k] <= upper + tolerance),
@@ -203,9 +217,11 @@ def from_meshio(
     blocks = [(i, b) for i, b in enumerate(mesh.cells) if b.type in ("triangle", "quad")]
     kinds = {b.type for _, b in blocks}
     if len(kinds) != 1:
-        raise ValueError(
-            f"{path}: a patch mesh needs only triangle or only quad cells, found "
-            f"{sorted(kinds) or 'none'}"
+        raise validate.error(
+            f"cell types of {path}",
+            sorted(kinds),
+            "not one of triangle, quad" if kinds else "no triangle or quad cells",
+            "only triangle or only quad cells",
         )
     elements = np.concatenate([b.data for _, b in blocks])
     directions = np.asarray(fiber_direction_vector, dtype=float)

@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse.linalg as spla
 
+from smcsim.core import validate
 from smcsim.patches.constraints import ConstrainedBasis, Constraint, NodalLoad
 from smcsim.patches.elements import MembraneElements
 from smcsim.patches.material import PatchMaterial, ply_stress_and_tangent
@@ -85,8 +86,7 @@ class PatchModel:
         element_temperature = np.broadcast_to(
             np.asarray(temperature, dtype=float), (mesh.element_count,)
         )
-        if not np.all(np.isfinite(element_temperature) & (element_temperature > 0.0)):
-            raise ValueError("temperature must be finite and > 0 K")
+        validate.positive("temperature", element_temperature, "K")
         lengths = self.elements.characteristic_lengths
         for value in np.unique(element_temperature):
             material.check_element_size(float(lengths[element_temperature == value].max()), value)
