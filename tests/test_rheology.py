@@ -59,7 +59,11 @@ def test_cross_wlf_low_shear_rate_cut_off():
 
 
 def test_cross_wlf_rejects_temperature_outside_wlf_range():
-    with pytest.raises(ValueError, match=r"outside the Cross-WLF range \(> T_star - A2"):
+    with pytest.raises(
+        ValueError,
+        match=r"^temperature = 200\.0 K: outside the Cross-WLF range "
+        r"\(expected > T_star - A2 = 241\.55 K\)$",
+    ):
         CrossWLFViscosity()(200.0, 1.0)
 
 
@@ -401,9 +405,14 @@ def test_tabulated_eos_equals_linear_for_a_linear_table():
 @pytest.mark.parametrize(
     ("strains", "pressures", "message"),
     [
-        ([0.0, -0.1], [0.0, 1e6], "strains must be strictly increasing"),
-        ([-0.1, 0.0], [0.0, 1e6], "pressures must not increase with the strain"),
-        ([-0.1, 0.0, 0.1], [1e6, 0.0], "must have the same length"),
+        ([0.0, -0.1], [0.0, 1e6], r"strains\[1\] - strains\[0\] = -0\.1: not increasing"),
+        (
+            [-0.1, 0.0],
+            [0.0, 1e6],
+            r"pressures\[1\] - pressures\[0\] = 1000000\.0 Pa: the pressure increases "
+            r"with the strain \(expected <= 0 Pa\)",
+        ),
+        ([-0.1, 0.0, 0.1], [1e6, 0.0], r"len\(pressures\) = 2: not one pressure per strain"),
     ],
 )
 def test_tabulated_eos_validation(strains, pressures, message):
@@ -527,3 +536,18 @@ def test_relaxed_friction_keeps_laws_that_do_not_weaken():
         assert not weakens(law)
         assert relaxed_friction(law) is law
     assert weakens(friction_law("transition"))
+
+
+def test_volumetric_strain_and_fit_inputs_are_refused_with_name_value_and_range():
+    with pytest.raises(
+        ValueError, match=r"^density\[1\] = 0\.0 kg/m\^3: not positive \(expected > 0 kg/m\^3\)$"
+    ):
+        volumetric_strain(np.array([1900.0, 0.0]), 1900.0)
+    with pytest.raises(ValueError, match=r"^reference_density = -1\.0 kg/m\^3: not positive"):
+        volumetric_strain(1900.0, -1.0)
+    with pytest.raises(
+        ValueError, match=r"^viscosity\[1\] = 0\.0 Pa s: zero \(expected > 0 Pa s\)$"
+    ):
+        fit_cross_wlf([300.0, 310.0], [1.0, 1.0], [1e5, 0.0])
+    with pytest.raises(ValueError, match=r"^shear_rate\.size = 1: not one value per temperature"):
+        fit_cross_wlf([300.0, 310.0], [1.0], [1e5, 1e5])

@@ -82,7 +82,7 @@ def test_refused_at_and_beyond_the_limit_with_f_and_the_limit_named(C):
         with pytest.raises(ValueError) as error:
             eta2("shaqfeh_fredrickson", np.array([0.1, f]), 25.0, 1.0, C=C)
         message = str(error.value)
-        assert f"volume_fraction = {f:.6g}" in message
+        assert message.startswith(f"volume_fraction = {f!r}: at or beyond the limit")
         assert f"limit f* = {limit:.6g}" in message and f"C = {C:.6g}" in message
     below = eta2("shaqfeh_fredrickson", limit * (1.0 - 1e-6), 25.0, 1.0, C=C)
     assert np.isfinite(below) and below > 1e6
@@ -91,7 +91,7 @@ def test_refused_at_and_beyond_the_limit_with_f_and_the_limit_named(C):
 def test_the_isotropic_limit_stops_a_case_before_it_runs():
     """press_rheometer_25 (isotropic C) at 45 % fibers: the case is refused at loading,
     naming 0.45 and f* = 0.432153."""
-    with pytest.raises(CaseError, match=r"volume_fraction = 0\.45 is at or beyond the limit "
+    with pytest.raises(CaseError, match=r"volume_fraction = 0\.45: at or beyond the limit "
                        r"f\* = 0\.432153 of C = -0\.6634"):  # fmt: skip
         load_case("press_rheometer_25", {"fibers.volume_fraction": 0.45})
 

@@ -15,14 +15,24 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from smcsim.core import validate
+
 __all__ = ["LinearEOS", "TabulatedEOS", "volumetric_strain"]
 
 
 def volumetric_strain(density: np.ndarray, reference_density: float) -> np.ndarray:
     """Volumetric Hencky strain ``de = ln(rho0 / rho)`` (dimensionless), density in kg/m^3."""
     density = np.asarray(density, dtype=float)
-    if np.any(density <= 0.0) or reference_density <= 0.0:
-        raise ValueError("density and reference_density must be > 0 kg/m^3")
+    if reference_density <= 0.0:
+        raise validate.error(
+            "reference_density", reference_density, "not positive", "> 0 kg/m^3", "kg/m^3"
+        )
+    if np.any(density <= 0.0):
+        first = np.argwhere(density <= 0.0)[0] if density.ndim else ()
+        name = f"density[{', '.join(str(int(i)) for i in first)}]" if density.ndim else "density"
+        raise validate.error(
+            name, float(density[tuple(first)]), "not positive", "> 0 kg/m^3", "kg/m^3"
+        )
     return np.log(reference_density / density)
 
 
@@ -62,25 +72,23 @@ class TabulatedEOS(_EOS):
         de = np.asarray(self.strains)
         p = np.asarray(self.pressures)
         if de.shape != p.shape:
-            raise ValueError(
-                f"strains ({de.size} values) and pressures ({p.size} values) must have the "
-                "same length"
+            raise validate.error(
+                "len(pressures)",
+                p.size,
+                "not one pressure per strain",
+                f"{de.size}, the same length as strains",
             )
-        if not (np.all(np.isfinite(de)) and np.all(np.isfinite(p))):
-            raise ValueError("strains and pressures must be finite")
-        steps = np.diff(de)
-        if np.any(steps <= 0.0):
-            bad = int(np.argmax(steps <= 0.0))
-            raise ValueError(
-                f"strains must be strictly increasing: strains[{bad + 1}] = {float(de[bad + 1])!r} "
-                f"follows {float(de[bad])!r}"
-            )
+        validate.increasing("strains", de)
+        validate.finite_array("pressures", p, unit="Pa")
         rises = np.diff(p)
         if np.any(rises > 0.0):
             bad = int(np.argmax(rises > 0.0))
-            raise ValueError(
-                f"pressures must not increase with the strain: pressures[{bad + 1}] = "
-                f"{float(p[bad + 1])!r} > pressures[{bad}] = {float(p[bad])!r}"
+            raise validate.error(
+                f"pressures[{bad + 1}] - pressures[{bad}]",
+                float(rises[bad]),
+                "the pressure increases with the strain",
+                "<= 0 Pa",
+                "Pa",
             )
         return self
 

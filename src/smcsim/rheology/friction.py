@@ -44,6 +44,7 @@ from scipy.integrate import quad
 from scipy.optimize import brentq
 
 from smcsim._registry import Registry
+from smcsim.core import validate
 
 __all__ = [
     "FRICTION_LAWS",
@@ -261,13 +262,20 @@ def relaxed_friction(law: FrictionLaw) -> FrictionLaw | RelaxedFriction:
     while excess(upper) <= 0.0:
         upper *= 2.0
         if upper > SAMPLED_SPEEDS[-1]:
-            raise ValueError(f"friction law {law!r}: no convex envelope below 10 m/s")
+            raise validate.error(
+                "law",
+                law,
+                "no convex envelope below 10 m/s",
+                "a law that weakens, then stiffens below 10 m/s",
+            )
     tangent = brentq(excess, lowest, upper, xtol=1e-15, rtol=1e-14)
     above = SAMPLED_SPEEDS[SAMPLED_SPEEDS >= tangent]
     rising = law.magnitude(above)
     if np.any(np.diff(rising) < -1e-12 * np.max(np.abs(rising))):
-        raise ValueError(
-            f"friction law {law!r} weakens again above the tangent speed {tangent!r} m/s; "
-            "only weaken-then-stiffen laws can be relaxed"
+        raise validate.error(
+            "law",
+            law,
+            f"weakens again above the tangent speed {tangent!r} m/s",
+            "a law that weakens, then stiffens: only those can be relaxed",
         )
     return RelaxedFriction(law, potential(tangent) / tangent, tangent)

@@ -20,6 +20,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.optimize import least_squares
 
+from smcsim.core import validate
+
 __all__ = [
     "CrossWLFViscosity",
     "NewtonianViscosity",
@@ -44,9 +46,12 @@ def zero_shear_viscosity(
     shifted = A2 + temperature - T_star
     if np.any(shifted <= 0.0):
         low = float(np.min(temperature))
-        raise ValueError(
-            f"temperature = {low!r} K is outside the Cross-WLF range (> T_star - A2 = "
-            f"{T_star - A2:g} K)"
+        raise validate.error(
+            "temperature",
+            low,
+            "outside the Cross-WLF range",
+            f"> T_star - A2 = {T_star - A2:g} K",
+            "K",
         )
     return D1 * np.exp(-A1 * (temperature - T_star) / shifted)
 
@@ -136,10 +141,15 @@ def fit_cross_wlf(
     temperature, shear_rate, viscosity = (
         np.asarray(x, dtype=float).ravel() for x in (temperature, shear_rate, viscosity)
     )
-    if not temperature.shape == shear_rate.shape == viscosity.shape:
-        raise ValueError("temperature, shear_rate and viscosity must have the same shape")
-    if np.any(viscosity <= 0.0) or not np.all(np.isfinite(viscosity)):
-        raise ValueError("viscosity must be finite and > 0 for every measurement")
+    for name, values in (("shear_rate", shear_rate), ("viscosity", viscosity)):
+        if values.size != temperature.size:
+            raise validate.error(
+                f"{name}.size",
+                values.size,
+                "not one value per temperature",
+                f"{temperature.size}, the size of temperature",
+            )
+    validate.positive("viscosity", viscosity, "Pa s")
     names = ["D1", "A1", "n", "tau_star"] + (["A2"] if fit_A2 else [])
     logs = {"D1", "tau_star", "A2"}
     start = [np.log(getattr(initial, k)) if k in logs else getattr(initial, k) for k in names]

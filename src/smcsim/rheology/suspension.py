@@ -57,7 +57,12 @@ SHAQFEH_FREDRICKSON_C_ISOTROPIC = -0.6634
 def _positive_denominator(model: str, denominator: np.ndarray, f: np.ndarray) -> np.ndarray:
     if np.any(denominator <= 0.0):
         bad = float(np.asarray(f)[denominator <= 0.0].ravel()[0]) if np.ndim(f) else float(f)
-        raise ValueError(f"{model}: volume_fraction = {bad!r} is outside the model's range")
+        raise validate.error(
+            "volume_fraction",
+            bad,
+            f"outside the model's range: the {model} denominator is <= 0",
+            f"a volume fraction at which the {model} denominator is > 0",
+        )
     return denominator
 
 
@@ -134,11 +139,14 @@ def shaqfeh_fredrickson(
     beyond = f >= limit
     if np.any(beyond):
         bad = float(f[beyond].ravel()[0])
-        raise ValueError(
-            f"shaqfeh_fredrickson: volume_fraction = {bad:.6g} is at or beyond the limit "
-            f"f* = {limit:.6g} of C = {float(C):.6g}, where the denominator ln(1/f) + "
-            "ln ln(1/f) + C reaches 0 (eta2 diverges there and is negative beyond); use "
-            f"a fiber fraction below {limit:.6g}, another C or another suspension model"
+        raise validate.error(
+            "volume_fraction",
+            bad,
+            f"at or beyond the limit f* = {limit:.6g} of C = {float(C):.6g} of "
+            "shaqfeh_fredrickson, where its denominator reaches 0: eta2 diverges there and "
+            "is negative beyond",
+            f"< {limit:.6g}, where ln(1/f) + ln ln(1/f) + C > 0; or another C or another "
+            "suspension model",
         )
     log_inverse = np.log(1.0 / f)
     denominator = log_inverse + np.log(log_inverse) + C
