@@ -13,12 +13,15 @@ with a :class:`~smcsim.simulation.flow.FlowRunModel` and a
    sub-steps where the bundles' own step ``min(max_step, courant x thickness / fastest
    flow)`` is shorter than ``dt`` (``n`` is chosen again after each sub-step).
 
-The flow case sets the run: its end (final gap, end time), output interval, checkpoint
-interval and steps. The bundle case supplies the bundles (``[[line]]``, ``[[stack]]``),
-``[interaction]``, ``[mapping]`` and, of its ``[run]`` table, ``max_step``, ``courant``,
-``seed``, ``inextensible``, ``bending`` and ``resistance``; its ``[flow]`` table and its
-``end_time`` and ``max_steps`` and its ``[output]`` table are ignored,
-and ``[macro]`` is refused (the macro comparison needs a homogeneous flow).
+The bundles come from the flow case's own ``[bundles]`` table
+(:class:`~smcsim.io.schema.bundles.CoupledBundlesConfig`; ``smcsim run`` runs such a case
+this way) or from a separate bundle case. The flow case sets the run: its end (final
+gap, end time), output interval, checkpoint interval and steps. The bundle case supplies
+the bundles (``[[line]]``, ``[[stack]]``), ``[interaction]``, ``[mapping]`` and, of its
+``[run]`` table, ``max_step``, ``courant``, ``seed``, ``inextensible``, ``bending`` and
+``resistance``; its ``[flow]`` table, its ``end_time`` and ``max_steps`` and its
+``[output]`` table are ignored, and ``[macro]`` is refused (the macro comparison needs a
+homogeneous flow).
 
 The results folder holds both runs' files: ``history.csv`` (one row per flow step: the
 flow's columns, then the bundles' after their ``time_s``, with ``dt_s`` and ``steps``
@@ -259,22 +262,31 @@ def build_flow_bundles_model(
 
 def run_flow_with_bundles(
     flow_case: CavityFlowCase,
-    bundle_case: BundleCase,
-    out: str | Path,
+    bundle_case: BundleCase | None = None,
+    out: str | Path = "results",
     *,
     restart: bool = False,
     progress: Callable[[dict], None] | None = None,
 ) -> SimulationResult:
-    """Run the flow case with the bundles of the bundle case in the
-    :class:`~smcsim.simulation.loop.Simulation` loop and write the results folder (module
-    docstring); returns the in-memory result. The bundle case's ``[flow]`` table is
-    ignored: the 3D flow drives the bundles.
+    """Run the flow case with the bundles of the bundle case (None: the flow case's own
+    ``[bundles]`` table) in the :class:`~smcsim.simulation.loop.Simulation` loop and write
+    the results folder (module docstring); returns the in-memory result. The bundle
+    case's ``[flow]`` table is ignored: the 3D flow drives the bundles.
 
     ``progress`` is called after every step with a dict (time, gap, force, fill,
     contact_pairs). Raises :class:`FlowBundlesRunError` if the run cannot start or the
-    flow solver stops (outputs and a checkpoint stay). BLAS runs single-threaded, as in
+    flow solver stops (outputs and a checkpoint stay), and for a flow case without
+    ``[bundles]`` and no bundle case. BLAS runs single-threaded, as in
     :func:`~smcsim.simulation.flow.run_flow_case`.
     """
+    if bundle_case is None:
+        if flow_case.bundles is None:
+            raise FlowBundlesRunError(
+                "bundles = None: the flow case has no [bundles] table and no bundle case "
+                "was given (expected a [bundles] table with [[bundles.stack]] or "
+                "[[bundles.line]])"
+            )
+        bundle_case = flow_case.bundles.bundle_case(flow_case.name)
     run = flow_case.run
     with threadpool_limits(limits=1, user_api="blas"):
         simulation = Simulation(

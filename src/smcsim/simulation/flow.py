@@ -69,7 +69,7 @@ STEP_MARGIN = 0.99
 """A compressible step is solved for this fraction of the last stable step: the solve
 needs the step (the equation of state), and a step found too long for the front is solved
 again. While the front speeds up the stable step shrinks by ~0.5 % a step
-(``linear_compression_3d``), so the full stable step was too long in most steps."""
+(``linear_compression_3d``), so a full stable step would be too long in most steps."""
 
 
 class FlowRunError(SimulationError):
@@ -519,14 +519,16 @@ def run_flow_case(
     progress: Callable[[dict], None] | None = None,
 ) -> FlowRun:
     """Run a 3D case in the :class:`~smcsim.simulation.loop.Simulation` loop and write its
-    results folder (see the module docstring); returns the in-memory result.
+    results folder (see the module docstring); returns the in-memory result. The case's
+    ``[bundles]``, if any, are not run here
+    (:func:`smcsim.simulation.coupled.run_flow_with_bundles` runs them with the flow).
 
     ``progress`` is called after every step with a dict (time, gap, force, fill).
     Raises :class:`FlowRunError` if the solver stops (outputs and a checkpoint stay).
 
     BLAS runs single-threaded during the run: the solver's dense products are small, and
     idle BLAS worker threads that spin, or are descheduled on a machine other processes
-    share, made the momentum solves 5 - 50 times slower (bench/flow.py).
+    share, make the momentum solves much slower (bench/flow.py).
     """
     with threadpool_limits(limits=1, user_api="blas"):
         simulation = Simulation(

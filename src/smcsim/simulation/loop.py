@@ -1,4 +1,4 @@
-"""The one simulation loop every solver runs in (issue 14; the shape of Oceananigans'
+"""The one simulation loop every solver runs in (the shape of Oceananigans'
 ``Simulation`` and Dedalus' solver loop: a model, a stop condition and schedules).
 
 ``Simulation(model, out, ...).run()`` drives a :class:`~smcsim.simulation.protocol.Model`

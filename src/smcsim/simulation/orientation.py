@@ -1,6 +1,6 @@
 """Case -> solver -> results folder.
 
-For now the homogeneous-flow orientation case: integrate the orientation model of the
+The homogeneous-flow orientation case: integrate the orientation model of the
 case (and optionally the same case with other closures or models for comparison) and
 write ``history.csv``, ``summary.json`` and ``plots/*.png``.
 """

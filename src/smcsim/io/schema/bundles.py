@@ -22,6 +22,8 @@ __all__ = [
     "BundleOutputConfig",
     "BundleRunConfig",
     "BundleStackConfig",
+    "BundleStepConfig",
+    "CoupledBundlesConfig",
 ]
 
 
@@ -120,11 +122,23 @@ class InteractionConfig(Table):
     interaction_range: PositiveFloat | None = None
 
 
-class BundleRunConfig(Table):
-    """``end_time`` (s), largest step ``max_step`` (s), ``courant`` (a node moves at most
-    that fraction of the bundle thickness per step), generation ``seed``,
-    ``inextensible`` bundles, ``bending`` stiffness (off: thread-like bundles as in the
-    thesis), drag ``resistance`` law, ``max_steps``."""
+class BundleStepConfig(Table):
+    """The bundles' step control and model: largest step ``max_step`` (s), ``courant``
+    (a node moves at most that fraction of the bundle thickness per step), generation
+    ``seed``, ``inextensible`` bundles, ``bending`` stiffness (off: thread-like bundles
+    as in the thesis), drag ``resistance`` law."""
+
+    max_step: PositiveFloat = 1.0e-3
+    courant: Annotated[float, Field(gt=0.0, le=1.0)] = 0.25
+    seed: Annotated[int, Field(ge=0)] = 1
+    inextensible: bool = False
+    bending: bool = False
+    resistance: str = "tirado"
+
+
+class BundleRunConfig(BundleStepConfig):
+    """The end of the run, ``end_time`` (s) or after ``max_steps`` steps, and the
+    bundles' step control and model (:class:`BundleStepConfig`)."""
 
     moved: ClassVar[dict[str, str]] = {
         "output_interval": "output.interval",
@@ -132,12 +146,6 @@ class BundleRunConfig(Table):
     }
 
     end_time: PositiveFloat = 1.0
-    max_step: PositiveFloat = 1.0e-3
-    courant: Annotated[float, Field(gt=0.0, le=1.0)] = 0.25
-    seed: Annotated[int, Field(ge=0)] = 1
-    inextensible: bool = False
-    bending: bool = False
-    resistance: str = "tirado"
     max_steps: Annotated[int, Field(ge=1)] = 1_000_000
 
 
@@ -266,3 +274,33 @@ def _check_bundle_fits(index: int, stack: BundleStackConfig) -> None:
         )),
         CaseWarning, stacklevel=1,
     )  # fmt: skip
+
+
+class CoupledBundlesConfig(Table):
+    """Bundles that a 3D flow case drives as it runs (``[bundles]`` of a flow case; one
+    way, the SMC does not feel them; :mod:`smcsim.simulation.coupled`):
+    ``[[bundles.line]]`` and ``[[bundles.stack]]`` as ``[[line]]`` and ``[[stack]]`` of a
+    bundle case, ``[bundles.interaction]``, ``[bundles.mapping]`` and ``[bundles.run]``,
+    the bundles' step control (sub-steps within each flow step). The flow case sets the
+    end of the run and the outputs."""
+
+    line: list[BundleLineConfig] = Field(default_factory=list)
+    stack: list[BundleStackConfig] = Field(default_factory=list)
+    interaction: InteractionConfig = Field(default_factory=InteractionConfig)
+    run: BundleStepConfig = Field(default_factory=BundleStepConfig)
+    mapping: MappingConfig = Field(default_factory=MappingConfig)
+
+    @model_validator(mode="after")
+    def _some_bundles(self) -> CoupledBundlesConfig:
+        if not self.line and not self.stack:
+            raise ValueError("give at least one [[bundles.line]] or one [[bundles.stack]]")
+        for index, stack in enumerate(self.stack):
+            _check_bundle_fits(index, stack)
+        return self
+
+    def bundle_case(self, name: str) -> BundleCase:
+        """The bundle case of these bundles (its ``[flow]``, end and outputs unused)."""
+        return BundleCase(
+            name=name, line=self.line, stack=self.stack, interaction=self.interaction,
+            run=BundleRunConfig(**self.run.model_dump()), mapping=self.mapping,
+        )  # fmt: skip

@@ -11,6 +11,7 @@ from pydantic import Field, model_validator
 
 from smcsim.core import validate
 from smcsim.io.schema.base import CaseName, CaseWarning, PositiveFloat, Table, moved_keys
+from smcsim.io.schema.bundles import CoupledBundlesConfig
 from smcsim.io.schema.molds import FlatBoxShape, MoldConfig
 from smcsim.io.schema.tables import (
     AnyCharge,
@@ -69,7 +70,8 @@ SideFriction = Annotated[HydrodynamicFriction | FreeSlip | NoSlip, Field(discrim
 
 class CavityFlowCase(Table):
     """A 3D creeping-flow case (``solver = "flow"``): mold, stacks, material, friction on
-    the mold faces and the side walls, press, grid, run, output and sensors."""
+    the mold faces and the side walls, press, grid, run, output and sensors; optional
+    ``[bundles]`` that the flow drives as it runs (:class:`CoupledBundlesConfig`)."""
 
     name: CaseName = "flow"
     solver: Literal["flow"] = "flow"
@@ -83,6 +85,7 @@ class CavityFlowCase(Table):
     run: CavityRunConfig = Field(default_factory=CavityRunConfig)
     output: CavityOutputConfig = Field(default_factory=CavityOutputConfig)
     sensors: SensorsConfig = Field(default_factory=SensorsConfig)
+    bundles: CoupledBundlesConfig | None = None
 
     @model_validator(mode="before")
     @classmethod

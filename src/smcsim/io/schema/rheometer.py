@@ -6,18 +6,22 @@ end, over the whole width) its length ``size[0]``, thickness ``size[2]`` and
 temperature; from ``[sensors]`` the x of each position; from ``[grid]`` the cell count
 along the charge (``cells``, or ``spacing[0]``). The 1D model starts at contact, where
 the gap is the charge thickness; a larger ``mold.gap`` adds press travel that carries
-no force and is not simulated.
+no force and is not simulated. The settings of the 3D solver alone
+(:data:`THREE_D_SETTINGS`) are dropped with a warning, so a 3D case file runs as a 1D
+case with ``solver = "rheometer"`` (its material must be compressible, its mold a
+``flat_box``).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import Field, model_validator
 
 from smcsim.core import validate
-from smcsim.io.schema.base import CaseName, PositiveFloat, Table, moved_keys
+from smcsim.io.schema.base import CaseName, CaseWarning, PositiveFloat, Table, moved_keys
 from smcsim.io.schema.molds import FlatBoxShape
 from smcsim.io.schema.tables import (
     ChargeConfig,
@@ -89,6 +93,38 @@ class RheometerOutputConfig(Table):
     checkpoint_interval: Annotated[int, Field(ge=1)] = 100
 
 
+THREE_D_SETTINGS = {
+    "side_friction": None,
+    "run": ("front_fraction", "max_step", "rtol", "max_steps"),
+    "output": ("interval",),
+}
+"""Settings of a 3D flow case that the 1D model has no use for (it has no side walls,
+steps with ``run.time_step`` and writes no fields): a 3D case read as a rheometer case
+drops them with a :class:`CaseWarning` that names them (None: the whole table)."""
+
+
+def _without_3d_settings(data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` without :data:`THREE_D_SETTINGS`; a warning names those it had."""
+    dropped, data = [], dict(data)
+    for table, keys in THREE_D_SETTINGS.items():
+        if table not in data:
+            continue
+        if keys is None:
+            dropped.append(f"[{table}]")
+            del data[table]
+        elif isinstance(data[table], dict):
+            found = [key for key in keys if key in data[table]]
+            dropped.extend(f"{table}.{key}" for key in found)
+            data[table] = {k: v for k, v in data[table].items() if k not in found}
+    if dropped:
+        warnings.warn(
+            f"{', '.join(dropped)}: settings of the 3D flow solver; the 1D press rheometer "
+            "ignores them",
+            CaseWarning, stacklevel=1,
+        )  # fmt: skip
+    return data
+
+
 class RheometerCase(Table):
     """A 1D press rheometer case (``solver = "rheometer"``)."""
 
@@ -121,7 +157,7 @@ class RheometerCase(Table):
             moves.append(("sensors", data["sensors"], "[sensors] positions = [[x, y], ...]"))
         if moves:
             raise moved_keys(moves)
-        return data
+        return _without_3d_settings(data)
 
     @property
     def stack(self) -> ChargeConfig:

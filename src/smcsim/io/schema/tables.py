@@ -325,8 +325,8 @@ class PolygonChargeConfig(Table):
     def build(self) -> PolygonStack:
         """The stack of the geometry layer."""
         return PolygonStack(
-            np.asarray(self.vertices, dtype=float), self.thickness, self.temperature,
-            origin_z=self.z, draped=self.draped,
+            vertices=np.asarray(self.vertices, dtype=float), thickness=self.thickness,
+            temperature=self.temperature, origin_z=self.z, draped=self.draped,
         )  # fmt: skip
 
     @property
