@@ -89,6 +89,35 @@ def test_compare_models_pass_only_accepted_parameters(tmp_path):
     assert [run.parameters for run in result.runs] == [{"Ci": 0.02}, {}, {"Ci": 0.02, "kappa": 1.0}]
 
 
+@pytest.mark.parametrize("model", ["folgar_tucker", "rsc"])
+def test_compare_model_without_interaction_is_refused(tmp_path, model):
+    """A --compare model of a Jeffery case receives no Ci, so it would run as Jeffery's
+    model under its own name: refused like a case file with that model and no Ci, before
+    anything is computed or written."""
+    out = tmp_path / "x"
+    result = runner.invoke(
+        app, ["orientation", "jeffery_orbit", "--compare", f"ibof,{model}", "--out", str(out)]
+    )
+    assert result.exit_code == 2, result.output
+    text = " ".join(result.output.split())
+    assert f"--compare {model}" in text
+    assert f"model {model!r} with Ci = 0.0" in text and "runs as Jeffery's model" in text
+    assert not out.exists()
+
+
+def test_compare_models_of_a_folgar_tucker_case_run(tmp_path):
+    """The same check passes the variants that differ from Jeffery: jeffery itself and rsc
+    with the case's Ci."""
+    out = tmp_path / "x"
+    result = runner.invoke(
+        app, ["orientation", "--strain", "2", "--outputs", "3", "--compare", "jeffery,rsc",
+              "--out", str(out)],
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert [run["model"] for run in summary["runs"]] == ["folgar_tucker", "jeffery", "rsc"]
+
+
 def test_bad_command_line_value_fails_before_computing(tmp_path):
     result = runner.invoke(app, ["orientation", "--strain", "-1", "--out", str(tmp_path / "x")])
     assert result.exit_code == 2

@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from smcsim import cli
 from smcsim.bundles.drag import RESISTANCE_LAWS
 from smcsim.cli import SOLVERS, app, to_toml
+from smcsim.cli.progress import _Tracker
+from smcsim.cli.run import _first_sentence
 from smcsim.io.schema import BUNDLE_FLOWS, builtin_case_names, load_case, parse_case
 from smcsim.orientation import CLOSURES, FLOWS, MODELS
 from smcsim.orientation.sampling import INITIAL_STATES
@@ -173,8 +174,8 @@ def test_first_sentence_cuts_outside_parentheses():
         "Press rheometer (thesis 7.1.4): 800 x 450 mm plaque, stack 0.4 m long (50 % of the "
         "mold) and 0.005 m thick. Second sentence."
     )
-    assert cli._first_sentence(text, width=200) == text.split(". Second")[0] + "."
-    short = cli._first_sentence(text, width=76)
+    assert _first_sentence(text, width=200) == text.split(". Second")[0] + "."
+    short = _first_sentence(text, width=76)
     assert short == "Press rheometer (thesis 7.1.4): 800 x 450 mm plaque, stack 0.4 m long..."
 
 
@@ -204,6 +205,23 @@ def test_run_sweeps_any_solver_into_numbered_folders(tmp_path):
     result = invoke("run", "jeffery_orbit", "--out", out, "--set", "run.outputs=3")
     assert result.exit_code == 0, result.output
     assert len(history(out / "history.csv")[1]) == 3 and not list(out.glob("run_*"))
+
+
+def test_patch_command_numbers_sweep_folders_like_run(tmp_path):
+    """`smcsim patch` runs a case's [sweep] (three fracture energies) into run_1, run_2,
+    run_3, as `smcsim run` does: the same folders, labels and summary.json."""
+    folders = {}
+    for command in ("patch", "run"):
+        out = tmp_path / command
+        result = invoke(command, "patch_single_element", "--out", out, "--set", "run.steps=20")
+        assert result.exit_code == 0, result.output
+        folders[command] = sorted(path.name for path in out.glob("run_*"))
+        assert folders[command] == ["run_1", "run_2", "run_3"]
+        assert len(history(out / "run_1" / "history.csv")[1]) == 21
+    runs = {c: json.loads((tmp_path / c / "summary.json").read_text())["runs"] for c in folders}
+    assert [(r["folder"], r["label"]) for r in runs["patch"]] == [
+        (r["folder"], r["label"]) for r in runs["run"]
+    ]
 
 
 def test_patch_run_restarts_from_its_checkpoints(tmp_path):
@@ -293,19 +311,20 @@ def test_out_in_a_read_only_folder_is_refused(tmp_path):
 def interrupt_at(monkeypatch, stop: float) -> None:
     """Make the progress report raise KeyboardInterrupt (Ctrl-C) once a run reports a
     time of ``stop`` s or later."""
-    update = cli._Tracker.update
+    update = _Tracker.update
 
     def interrupting(self, index, time, *args, **kwargs):
         update(self, index, time, *args, **kwargs)
         if time >= stop * (1 - 1e-9):
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli._Tracker, "update", interrupting)
+    monkeypatch.setattr(_Tracker, "update", interrupting)
 
 
 def test_ctrl_c_names_the_folder_and_the_restart_that_continues(tmp_path, monkeypatch):
     """A bundle run (10 steps, checkpoints every 2) interrupted at step 4 exits with 130
-    and one line naming the time, the folder and the restart command; `--restart`
+    and one line naming the time, the folder and the restart command (after the progress
+    lines, the output not being a terminal); `--restart`
     completes it: every row's time, step count and orientation and the whole last row
     are those of an uninterrupted run."""
     path = new_case(tmp_path, "bundles")
@@ -318,11 +337,12 @@ def test_ctrl_c_names_the_folder_and_the_restart_that_continues(tmp_path, monkey
         interrupt_at(patch, 0.02)
         result = invoke("run", path, "--out", out)
     assert result.exit_code == 130, result.output
-    lines = result.output.strip().splitlines()
-    assert lines == [
+    *progress, last = result.output.strip().splitlines()
+    assert progress and all(line.startswith("my_bundles: ") for line in progress), progress
+    assert last == (
         f"interrupted at t = 0.02 s; results so far in {out} (smcsim run {path} --out {out} "
         "--restart continues from the last checkpoint)"
-    ]
+    )
     result = invoke("run", path, "--out", out, "--restart")
     assert result.exit_code == 0, result.output
     header, expected = history(tmp_path / "reference" / "history.csv")
@@ -343,7 +363,7 @@ def test_ctrl_c_in_a_rheometer_run_keeps_its_history(tmp_path, monkeypatch):
         rf"interrupted at t = 0.1 s; results so far in {re.escape(str(out))} \(smcsim run "
         rf"linear_compression --out {re.escape(str(out))} --restart continues from the last "
         r"checkpoint\)",
-        result.output.strip(),
+        result.output.strip().splitlines()[-1],
     ), result.output
     _, rows = history(out / "history.csv")
     assert rows[-1, 0] == pytest.approx(0.1) and len(rows) == 21
@@ -379,14 +399,14 @@ def test_case_warnings_print_one_line_each(monkeypatch, capsys):
     ``warning: ...``, not Python's two-line warning with the source line."""
     import warnings
 
-    import smcsim.cli as cli
+    from smcsim.cli import common
     from smcsim.io.schema import CaseWarning, load_case
 
     def warned(name, overrides=None):
         warnings.warn("stack[0].length = 0.08 m: every bundle is cut", CaseWarning, stacklevel=1)
         return load_case(name, overrides)
 
-    monkeypatch.setattr(cli, "load_case", warned)
-    assert cli._load("jeffery_orbit").name == "jeffery_orbit"
+    monkeypatch.setattr(common, "load_case", warned)
+    assert common._load("jeffery_orbit").name == "jeffery_orbit"
     lines = capsys.readouterr().err.strip().splitlines()
     assert lines == ["warning: stack[0].length = 0.08 m: every bundle is cut"]
