@@ -356,7 +356,12 @@ def test_indefinite_viscosity_tensor_is_rejected():
         np.einsum("ik,jl->ijkl", np.eye(3), np.eye(3))
         + np.einsum("il,jk->ijkl", np.eye(3), np.eye(3))
     )
-    with pytest.raises(ValueError, match="positive definite on deviatoric"):
+    with pytest.raises(
+        ValueError,
+        match=r"^smallest eigenvalue of the fiber part of V = -\S+ Pa s: below -eta: V is not "
+        r"positive definite on deviatoric strain rates "
+        r"\(expected >= -eta Pa s, eta the paste viscosity\)$",
+    ):
         fiber_viscosity_matrix(2 * 0.2 * ETA * identity, ETA)
 
 

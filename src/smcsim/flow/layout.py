@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from smcsim.core import validate
+
 __all__ = ["Layout", "column_cells", "loose_cells", "owner_cells"]
 
 SIDES = ("x-", "x+", "y-", "y+")
@@ -173,7 +175,7 @@ class Layout:
         """
         unknown = set(open_sides) - set(SIDES)
         if unknown:
-            raise ValueError(f"open_sides {sorted(unknown)} are not among {SIDES}")
+            validate.one_of("open_sides", sorted(unknown)[0], SIDES)
         dx, dy, dz = spacing
         is_open, bottom, top, first, last = column_cells(z_edges, z_lower, z_upper, 1e-3 * dz)
         fluid = np.asarray(fluid, dtype=bool) & is_open

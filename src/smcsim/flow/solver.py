@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from smcsim.core import validate
 from smcsim.flow.energy import conduct, viscous_heat
 from smcsim.flow.krylov import SolveReport
 from smcsim.flow.layout import Layout
@@ -204,9 +205,11 @@ class FlowSolver:
         self.friction = solver_law(friction)
         self.side_friction = FreeSlip() if side_friction is None else side_friction
         if not is_linear(self.side_friction):
-            raise ValueError(
-                "side_friction must be hydrodynamic, free_slip or no_slip (a linear law), "
-                f"got {self.side_friction.model!r}"
+            raise validate.error(
+                "side_friction",
+                self.side_friction.model,
+                "not a linear law",
+                "hydrodynamic, free_slip or no_slip",
             )
         self.open_sides = frozenset(open_sides)
         self.rtol = rtol
@@ -251,8 +254,9 @@ class FlowSolver:
         if self.eos is None:
             outflow = demanded_outflow(layout, state.smc_volume, state.last_step)
         else:
-            if dt is None or not dt > 0:
-                raise ValueError("a compressible solve needs the step dt > 0 s")
+            if dt is None:
+                raise validate.error("dt", None, "a compressible solve needs the step", "> 0 s")
+            validate.positive("dt", dt, "s")
             compressibility, eos_pressure = compressibility_terms(
                 self.eos, self.reference_density, state.mass, layout, dt
             )

@@ -54,6 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from smcsim.core import validate
 from smcsim.flow.layout import Layout, loose_cells
 from smcsim.tensors import to_mandel4
 
@@ -79,9 +80,12 @@ def fiber_viscosity_matrix(V: np.ndarray, viscosity: np.ndarray) -> np.ndarray:
     fiber = M - 2.0 * eta * _DEVIATORIC
     eigenvalues = np.linalg.eigvalsh(0.5 * (fiber + np.swapaxes(fiber, -1, -2)))
     if np.any(eigenvalues < -eta[..., 0]):
-        raise ValueError(
-            "V must be positive definite on deviatoric strain rates: its fiber part has "
-            f"the eigenvalue {float(eigenvalues.min()):.6g} Pa s, below -eta"
+        raise validate.error(
+            "smallest eigenvalue of the fiber part of V",
+            float(eigenvalues.min()),
+            "below -eta: V is not positive definite on deviatoric strain rates",
+            ">= -eta Pa s, eta the paste viscosity",
+            "Pa s",
         )
     return fiber
 
@@ -277,8 +281,7 @@ def assemble(
     fluid = layout.fluid
     pidx = layout.pressure_index
     eta = np.where(fluid, np.asarray(viscosity, dtype=float), 0.0)
-    if np.any(eta[fluid] <= 0.0) or not np.all(np.isfinite(eta[fluid])):
-        raise ValueError("viscosity must be positive and finite in every fluid cell")
+    validate.positive("viscosity", np.where(fluid, eta, 1.0), "Pa s")  # fluid cells only
     slip_top = np.broadcast_to(np.asarray(slip_top, dtype=float), (nx, ny))
     slip_bottom = np.broadcast_to(np.asarray(slip_bottom, dtype=float), (nx, ny))
     n_u = layout.velocity_size

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from smcsim.core import validate
 from smcsim.flow.krylov.amg import amg_solver
 from smcsim.flow.krylov.columns import column_velocity, velocity_columns
 from smcsim.flow.krylov.schur import SCHUR_APPROXIMATIONS, pressure_block
@@ -80,10 +81,8 @@ def build_preconditioner(
     :class:`~smcsim.flow.krylov.columns.ColumnTwoLevel`) or ``"amg"`` (one V-cycle per
     component) and the Schur
     approximation ``"columns"`` (the default) or ``"full"``."""
-    if schur not in SCHUR_APPROXIMATIONS:
-        raise ValueError(f"schur = {schur!r} is not one of {tuple(SCHUR_APPROXIMATIONS)}")
-    if velocity not in VELOCITY_PRECONDITIONERS:
-        raise ValueError(f"velocity = {velocity!r} is not one of {VELOCITY_PRECONDITIONERS}")
+    validate.one_of("schur", schur, tuple(SCHUR_APPROXIMATIONS))
+    validate.one_of("velocity", velocity, VELOCITY_PRECONDITIONERS)
     layout = system.layout
     counts = layout.velocity_count
     edges = np.cumsum((0, *counts))

@@ -15,6 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from smcsim.core import validate
 from smcsim.flow.kernels import saddle_point_matrix
 from smcsim.flow.krylov.gmres import right_gmres
 from smcsim.flow.krylov.preconditioner import (
@@ -70,8 +71,7 @@ def solve(
     :class:`FlowSolverError` when the Krylov solve does not reach ``rtol`` in
     ``maxiter`` iterations.
     """
-    if method not in METHODS:
-        raise ValueError(f"method = {method!r} is not one of {METHODS}")
+    validate.one_of("method", method, METHODS)
     A, B = sp.csr_matrix(system.A), sp.csr_matrix(system.B)
     n_u, _n_p = A.shape[0], B.shape[0]
     BT = B.T.tocsr()
