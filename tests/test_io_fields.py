@@ -331,5 +331,22 @@ def test_latest_checkpoint_picks_the_highest_step(tmp_path):
     (tmp_path / ".checkpoint_002000000.h5.abc.tmp").write_bytes(b"")
     assert latest_checkpoint(tmp_path) == tmp_path / "checkpoint_1000000.h5"
     assert checkpoint_name(120) == "checkpoint_000120.h5"
-    with pytest.raises(ValueError, match="non-negative"):
+    with pytest.raises(ValueError, match=r"^step = -1: negative \(expected an integer >= 0\)$"):
         checkpoint_name(-1)
+
+
+def test_segments_and_collection_times_are_refused_with_name_value_and_range(tmp_path):
+    from smcsim.io.fields import write_segments_vtp
+
+    with pytest.raises(
+        ValueError, match=r"^segments\[1, 1\] = 3: too large \(expected an integer in \[0, 3\)\)$"
+    ):
+        write_segments_vtp(tmp_path / "bad.vtp", np.zeros((3, 3)), [[0, 1], [1, 3]])
+    with pytest.raises(ValueError, match=r"^time = nan s: not a number"):
+        PvdCollection(tmp_path / "a.pvd").add(np.nan, tmp_path / "a.vtu")
+    with pytest.raises(
+        ValueError, match=r"^shape\[2\] = 0: too small \(expected an integer >= 1\)$"
+    ):
+        write_grid_vtu(tmp_path / "bad.vtu", (0, 0, 0), (1, 1, 1), (2, 2, 0), {})
+    with pytest.raises(ValueError, match=r"^spacing\[0\] = -1\.0 m: negative \(expected > 0 m\)$"):
+        write_grid_vtu(tmp_path / "bad.vtu", (0, 0, 0), (-1, 1, 1), (2, 2, 2), {})

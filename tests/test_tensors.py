@@ -130,3 +130,29 @@ def test_check_orientation_tensor_accepts_batches():
         match=r"smallest eigenvalue of A\[1, 2\] = -0\.5: negative: not positive semi-definite",
     ):
         T.check_orientation_tensor(bad)
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (
+            lambda: T.from_sym6(np.zeros(5)),
+            r"^v\.shape = \(5,\): wrong shape \(expected \(\.\.\., 6\)\)$",
+        ),
+        (
+            lambda: T.from_mandel4(np.zeros((6, 5))),
+            r"^M\.shape = \(6, 5\): wrong shape \(expected \(\.\.\., 6, 6\)\)$",
+        ),
+        (
+            lambda: T.to_voigt(np.eye(3), kind="shear"),
+            r"^kind = 'shear': unknown \(expected one of stress, strain\)$",
+        ),
+        (
+            lambda: T.from_voigt(np.zeros(6), kind="Strain"),
+            r"^kind = 'Strain': unknown \(expected one of stress, strain\)$",
+        ),
+    ],
+)
+def test_conversions_refuse_bad_input_with_name_value_and_expected(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()

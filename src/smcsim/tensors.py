@@ -192,9 +192,7 @@ def to_sym6(A: np.ndarray) -> np.ndarray:
 
 def from_sym6(v: np.ndarray) -> np.ndarray:
     """Inverse of :func:`to_sym6`: ``(..., 6) -> (..., 3, 3)`` symmetric."""
-    v = np.asarray(v, dtype=float)
-    if v.shape[-1] != 6:
-        raise ValueError(f"from_sym6: last axis must have length 6, got shape {v.shape}")
+    v = validate.array_shape("v", np.asarray(v, dtype=float), (..., 6))
     return v[..., _SYM6_GATHER].reshape(*v.shape[:-1], 3, 3)
 
 
@@ -204,21 +202,19 @@ def to_voigt(A: np.ndarray, kind: str = "stress") -> np.ndarray:
     ``kind="stress"``: plain components; ``kind="strain"``: shear components doubled
     (engineering shear strains), so that ``stress_voigt . strain_voigt = sigma : eps``.
     """
+    validate.one_of("kind", kind, ("stress", "strain"))
     v = to_sym6(A)
     if kind == "stress":
         return v
-    if kind == "strain":
-        return v * np.array([1.0, 1.0, 1.0, 2.0, 2.0, 2.0])
-    raise ValueError(f"to_voigt: kind must be 'stress' or 'strain', got {kind!r}")
+    return v * np.array([1.0, 1.0, 1.0, 2.0, 2.0, 2.0])
 
 
 def from_voigt(v: np.ndarray, kind: str = "stress") -> np.ndarray:
     """Inverse of :func:`to_voigt`."""
+    validate.one_of("kind", kind, ("stress", "strain"))
     v = np.asarray(v, dtype=float)
     if kind == "strain":
         v = v / np.array([1.0, 1.0, 1.0, 2.0, 2.0, 2.0])
-    elif kind != "stress":
-        raise ValueError(f"from_voigt: kind must be 'stress' or 'strain', got {kind!r}")
     return from_sym6(v)
 
 
@@ -245,9 +241,7 @@ def to_mandel4(C: np.ndarray) -> np.ndarray:
 
 def from_mandel4(M: np.ndarray) -> np.ndarray:
     """Inverse of :func:`to_mandel4`: a fourth order tensor with both minor symmetries."""
-    M = np.asarray(M, dtype=float)
-    if M.shape[-2:] != (6, 6):
-        raise ValueError(f"from_mandel4: last axes must be (6, 6), got shape {M.shape}")
+    M = validate.array_shape("M", np.asarray(M, dtype=float), (..., 6, 6))
     plain = M / np.outer(_MANDEL_WEIGHT, _MANDEL_WEIGHT)
     C = np.empty((*M.shape[:-2], 3, 3, 3, 3))
     for I, (i, j) in enumerate(VOIGT_PAIRS):

@@ -23,6 +23,7 @@ import h5py
 import numpy as np
 
 from smcsim import __version__
+from smcsim.core import validate
 from smcsim.io.writers import atomic_output_path
 
 __all__ = [
@@ -69,7 +70,9 @@ class Checkpoint:
 
 def _check_name(kind: str, name: object) -> str:
     if not isinstance(name, str) or not name or "/" in name or name in (".", ".."):
-        raise ValueError(f"{kind} name {name!r} must be a non-empty string without '/'")
+        raise validate.error(
+            f"{kind} name", name, "not a valid name", "a non-empty string without '/', not . or .."
+        )
     return name
 
 
@@ -207,9 +210,8 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
 
 def checkpoint_name(step: int) -> str:
     """File name of the checkpoint of time step ``step`` (>= 0): ``checkpoint_000120.h5``."""
-    if isinstance(step, bool) or not isinstance(step, int | np.integer) or step < 0:
-        raise ValueError(f"step must be a non-negative integer, got {step!r}")
-    return f"checkpoint_{int(step):06d}.h5"
+    step = validate.integer_in_range("step", step, lower=0)
+    return f"checkpoint_{step:06d}.h5"
 
 
 def latest_checkpoint(folder: str | Path, pattern: str = "checkpoint_*.h5") -> Path | None:

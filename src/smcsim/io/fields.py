@@ -28,6 +28,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 
+from smcsim.core import validate
 from smcsim.io.writers import atomic_output_path, atomic_write_text
 
 __all__ = [
@@ -82,7 +83,12 @@ def _vtk_array(name: str, values: np.ndarray) -> np.ndarray:
         return values.astype(np.float32)
     native = values.dtype.newbyteorder("=")
     if native not in _VTK_TYPES:
-        raise ValueError(f"{name}: data type {values.dtype} cannot be written to a VTK file")
+        raise validate.error(
+            f"{name}.dtype",
+            str(values.dtype),
+            "not writable to a VTK file",
+            "bool or a numeric type VTK supports",
+        )
     return values.astype(native, copy=False)
 
 
@@ -93,8 +99,8 @@ def _checked_field(label: str, values: np.ndarray, leading: tuple[int, ...]) -> 
     allowed = [leading, (*leading, 3), (*leading, 3, 3)]
     if values.shape not in allowed:
         expected = ", ".join(str(shape) for shape in allowed[:-1]) + f" or {allowed[-1]}"
-        raise ValueError(
-            f"{label} has shape {values.shape}; expected {expected} (scalar, vector or tensor)"
+        raise validate.error(
+            f"{label}.shape", values.shape, "wrong shape", f"{expected}: scalar, vector or tensor"
         )
     return values
 
@@ -118,19 +124,10 @@ def _grid_field(label: str, values: np.ndarray, grid_shape: tuple[int, int, int]
 def _check_grid(
     origin: Sequence[float], spacing: Sequence[float], shape: Sequence[int]
 ) -> tuple[np.ndarray, np.ndarray, tuple[int, int, int]]:
-    origin_array = np.asarray(origin, dtype=float)
-    if origin_array.shape != (3,) or not np.all(np.isfinite(origin_array)):
-        raise ValueError(f"origin must be 3 finite numbers, got {origin!r}")
-    spacing_array = np.asarray(spacing, dtype=float)
-    if (
-        spacing_array.shape != (3,)
-        or not np.all(np.isfinite(spacing_array))
-        or np.any(spacing_array <= 0.0)
-    ):
-        raise ValueError(f"spacing must be 3 positive finite numbers, got {spacing!r}")
-    shape_array = np.asarray(shape)
-    if shape_array.shape != (3,) or shape_array.dtype.kind not in "iu" or np.any(shape_array < 1):
-        raise ValueError(f"shape must be 3 positive integers (nx, ny, nz), got {shape!r}")
+    origin_array = validate.finite_array("origin", np.asarray(origin, dtype=float), (3,), "m")
+    spacing_array = validate.array_shape("spacing", np.asarray(spacing, dtype=float), (3,))
+    spacing_array = validate.positive("spacing", spacing_array, "m")
+    shape_array = validate.integer_array("shape", shape, (3,), lower=1)
     nx, ny, nz = (int(n) for n in shape_array)
     return origin_array, spacing_array, (nx, ny, nz)
 
@@ -177,15 +174,14 @@ def write_grid_vtu(
     if active is None:
         kept_cells = None
     else:
-        active = np.asarray(active)
-        if active.shape != grid_shape or active.dtype != np.bool_:
-            raise ValueError(
-                f"active must be a bool array of shape {grid_shape}, "
-                f"got {active.dtype} of shape {active.shape}"
-            )
+        active = validate.array_shape("active", active, grid_shape)
+        if active.dtype != np.bool_:
+            raise validate.error("active.dtype", str(active.dtype), "not bool", "bool")
         kept_cells = np.flatnonzero(active)
         if kept_cells.size == 0:
-            raise ValueError("active selects no cell; there is nothing to write")
+            raise validate.error(
+                "np.count_nonzero(active)", 0, "selects no cell: there is nothing to write", ">= 1"
+            )
 
     cells_flat = {
         name: _grid_field(f"cell_data[{name!r}]", values, grid_shape)
@@ -247,10 +243,9 @@ def write_surface_vtu(
     """
     points = np.asarray(points, dtype=float)
     cells = np.asarray(cells, dtype=np.int64)
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise ValueError(f"points must have shape (n, 3), got {points.shape}")
+    validate.array_shape("points", points, ("n", 3))
     if cells.ndim != 2 or cells.shape[1] not in (3, 4):
-        raise ValueError(f"cells must have shape (e, 3) or (e, 4), got {cells.shape}")
+        raise validate.error("cells.shape", cells.shape, "wrong shape", "(e, 3) or (e, 4)")
     kind = "triangle" if cells.shape[1] == 3 else "quad"
     mesh = meshio.Mesh(
         points,
@@ -291,8 +286,15 @@ class PvdCollection:
     def __init__(self, path: str | Path, datasets: Sequence[PvdDataset] = ()) -> None:
         """Create the collection ``path`` with ``datasets`` (empty by default) and write it."""
         times = [dataset.time for dataset in datasets]
-        if any(later < earlier for earlier, later in pairwise(times)):
-            raise ValueError(f"the datasets of {path} are not in time order: {times}")
+        for number, (earlier, later) in enumerate(pairwise(times)):
+            if later < earlier:
+                raise validate.error(
+                    f"datasets[{number + 1}].time",
+                    later,
+                    f"before datasets[{number}].time of {path}",
+                    f">= {earlier!r} s, datasets in time order",
+                    "s",
+                )
         self.path = Path(path)
         self._datasets = list(datasets)
         self._write()
@@ -335,12 +337,14 @@ class PvdCollection:
         ``vtu_path`` is absolute or relative to the current folder, like any path; the
         collection stores it relative to its own folder.
         """
-        time = float(time)
-        if not math.isfinite(time):
-            raise ValueError(f"time must be finite, got {time}")
+        time = validate.finite("time", time, "s")
         if self._datasets and time < self._datasets[-1].time:
-            raise ValueError(
-                f"time {time} is before the last entry of {self.path} ({self._datasets[-1].time})"
+            raise validate.error(
+                "time",
+                time,
+                f"before the last entry of {self.path}",
+                f">= {self._datasets[-1].time!r} s",
+                "s",
             )
         if self._datasets and time == self._datasets[-1].time:
             self._datasets.pop()
@@ -448,9 +452,10 @@ def write_polylines_vtp(
     """
     lines = [np.asarray(points, dtype=float) for points in points_list]
     for number, points in enumerate(lines):
-        if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] < 2:
-            raise ValueError(
-                f"points_list[{number}] has shape {points.shape}; expected (n, 3) with n >= 2"
+        validate.array_shape(f"points_list[{number}]", points, ("n", 3))
+        if points.shape[0] < 2:
+            raise validate.error(
+                f"len(points_list[{number}])", points.shape[0], "too few points", ">= 2"
             )
     counts = [len(points) for points in lines]
     line_count = len(lines)
@@ -462,9 +467,11 @@ def write_polylines_vtp(
     point_fields = {}
     for name, per_line in (point_data or {}).items():
         if len(per_line) != line_count:
-            raise ValueError(
-                f"point_data[{name!r}] has {len(per_line)} arrays; expected one per polyline "
-                f"({line_count})"
+            raise validate.error(
+                f"len(point_data[{name!r}])",
+                len(per_line),
+                "not one array per polyline",
+                f"{line_count}, one per polyline",
             )
         parts = []
         for number, (values, count) in enumerate(zip(per_line, counts, strict=True)):
@@ -506,12 +513,10 @@ def write_segments_vtp(
     """
     points = np.ascontiguousarray(points, dtype=float)
     segments = np.ascontiguousarray(segments, dtype=np.int64)
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise ValueError(f"points has shape {points.shape}; expected (n, 3)")
-    if segments.ndim != 2 or segments.shape[1] != 2:
-        raise ValueError(f"segments has shape {segments.shape}; expected (s, 2)")
-    if segments.size and (segments.min() < 0 or segments.max() >= len(points)):
-        raise ValueError(f"segments must name points 0 .. {len(points) - 1}")
+    validate.array_shape("points", points, ("n", 3))
+    validate.integer_array(
+        "segments", segments, ("s", 2), lower=0, upper=len(points), upper_closed=False
+    )
     point_fields = {
         name: _components(f"point_data[{name!r}]", values, len(points))
         for name, values in (point_data or {}).items()

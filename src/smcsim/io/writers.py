@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from smcsim.core import validate
+
 __all__ = [
     "atomic_output_path",
     "atomic_write_bytes",
@@ -77,8 +79,7 @@ def write_csv(path: str | Path, columns: Sequence[str], rows: np.ndarray) -> Pat
     Numbers are written with 17 significant digits, so they read back bit for bit.
     """
     rows = np.atleast_2d(np.asarray(rows, dtype=float))
-    if rows.shape[1] != len(columns):
-        raise ValueError(f"write_csv: {len(columns)} columns but rows have shape {rows.shape}")
+    validate.array_shape("rows", rows, ("n", len(columns)))
     lines = [",".join(columns)]
     lines += [",".join(f"{value:.17g}" for value in row) for row in rows]
     return atomic_write_text(path, "\n".join(lines) + "\n")

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from smcsim.core import validate
 from smcsim.core.tridiagonal import tridiagonal_solve
 from smcsim.orientation import closure as get_closure
 from smcsim.orientation import rate
@@ -157,16 +158,19 @@ class RheometerSetup:
         if not (isinstance(self.cells, int) and 2 <= self.cells <= 100_000):
             raise ValueError(f"cells = {self.cells!r} is outside the allowed range [2, 100000]")
         if self.final_gap is None and self.end_time is None:
-            raise ValueError("give final_gap or end_time (or both): the run needs an end")
+            raise validate.error(
+                "end_time",
+                None,
+                "no end: neither final_gap nor end_time is given",
+                "final_gap or end_time, or both",
+            )
         if self.final_gap is not None and not 0.0 < self.final_gap < self.initial_gap:
             raise ValueError(
                 f"final_gap = {self.final_gap!r} m is outside the allowed range "
                 f"(0, initial_gap = {self.initial_gap!r}) m"
             )
-        if self.end_time is not None and not self.end_time > 0.0:
-            raise ValueError(
-                f"end_time = {self.end_time!r} s is outside the allowed range (0, inf)"
-            )
+        if self.end_time is not None:
+            validate.positive("end_time", self.end_time, "s")
         for position in self.sensors:
             if not 0.0 <= position <= self.mold_length:
                 raise ValueError(
