@@ -171,3 +171,10 @@ def test_a_bundles_table_without_bundles_is_refused():
     data["bundles"] = {"run": {"max_step": 0.01}}
     with pytest.raises(CaseError, match=r"bundles: give at least one \[\[bundles.line\]\]"):
         parse_case(data)
+
+
+def test_an_orientation_variant_that_runs_as_jeffery_is_refused_in_the_library():
+    from smcsim.simulation.orientation import run_orientation_case
+
+    with pytest.raises(ValueError, match=r"'folgar_tucker' with Ci = 0.0 runs as Jeffery's"):
+        run_orientation_case(load_case("jeffery_orbit"), ["folgar_tucker"])

@@ -17,6 +17,7 @@ import numpy as np
 from smcsim import __version__
 from smcsim.io.plots import plot_orientation_comparison, plot_orientation_history
 from smcsim.io.schema import OrientationCase
+from smcsim.io.schema.tables import check_parameters
 from smcsim.io.writers import write_csv, write_json
 from smcsim.orientation import CLOSURES, MODELS, IntegrationStats, evolve, make_flow
 
@@ -61,7 +62,9 @@ def _variant(case: OrientationCase, label: str) -> tuple[str, str, dict[str, flo
     """(model, closure, parameters) of a comparison run named by a closure or a model.
 
     A model variant keeps the case's closure and receives those of the case's parameters
-    that it accepts (its other parameters keep their defaults).
+    that it accepts (its other parameters keep their defaults); a variant that would run
+    as Jeffery's model under another name (``folgar_tucker`` without ``Ci``) raises
+    ``ValueError``, as the case file would.
     """
     config = case.orientation
     if label in CLOSURES:
@@ -69,6 +72,7 @@ def _variant(case: OrientationCase, label: str) -> tuple[str, str, dict[str, flo
     if label in MODELS:
         accepted = MODELS[label].defaults
         given = {k: v for k, v in config.parameters.items() if k in accepted}
+        check_parameters(given, label, config.closure)
         return label, config.closure, MODELS[label].resolve(given)
     raise ValueError(
         f"--compare item {label!r} is neither a closure ({', '.join(CLOSURES)}) nor a model "

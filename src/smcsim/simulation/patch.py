@@ -470,7 +470,7 @@ def run_patch_case(
     labelled = case.runs()
     runs, stopped = [], []
     for index, (label, run_case) in enumerate(labelled):
-        folder = out if len(labelled) == 1 else out / f"run_{index}"
+        folder = out if len(labelled) == 1 else out / f"run_{index + 1}"
         resume = restart and (
             len(labelled) == 1 or latest_checkpoint(folder / CHECKPOINT_FOLDER) is not None
         )
