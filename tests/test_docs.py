@@ -163,3 +163,23 @@ def test_readme_links_every_doc() -> None:
     text = README.read_text("utf-8")
     for doc in sorted(DOCS.glob("*.md")):
         assert f"(docs/{doc.name}" in text, f"README.md does not link docs/{doc.name}"
+
+
+def test_the_case_examples_in_the_docs_validate():
+    """Every TOML block of docs/cli.md that names a ``solver`` is a valid case (so an
+    example cannot keep a key that moved)."""
+    import re
+    import tomllib
+    import warnings
+
+    from smcsim.io.schema import CaseWarning, parse_case
+
+    text = (ROOT / "docs" / "cli.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"```toml\n(.*?)```", text, flags=re.S)
+    cases = [tomllib.loads(block) for block in blocks]
+    cases = [case for case in cases if "solver" in case]
+    assert len(cases) >= 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CaseWarning)
+        for case in cases:
+            parse_case(case, source=f"docs/cli.md example {case['name']!r}")
