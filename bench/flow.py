@@ -373,7 +373,8 @@ def compression_case(quick: bool, compressible: str = "case") -> CavityFlowCase:
             "material": material,
             "mold": base.mold.model_copy(update={"length": length}),
             "grid": base.grid.model_copy(update={"spacing": (in_plane, in_plane, vertical)}),
-            "run": base.run.model_copy(update={"final_gap": final_gap, "output_interval": 1.0}),
+            "run": base.run.model_copy(update={"final_gap": final_gap}),
+            "output": base.output.model_copy(update={"interval": 1.0}),
         }
     )
     return CavityFlowCase.model_validate(case.model_dump())  # validate the updates
@@ -449,7 +450,7 @@ def bench_full(quick: bool, max_wall: float, run_dir: Path | None, compressible:
             "mold_length_m": case.mold.length,
             "initial_gap_m": h0,
             "final_gap_m": final_gap,
-            "output_interval_s": case.run.output_interval,
+            "output_interval_s": case.output.interval,
             "rtol": case.run.rtol,
             "compressible": getattr(case.material, "compressible", None),
         },

@@ -56,7 +56,7 @@ def test_bundle_cases_are_built_in():
 def test_bundle_shear_outputs_open_in_meshio(tmp_path):
     """The built-in case at a shorter end time: the VTP files open with meshio (line
     cells, per-segment and per-node fields) and the PVD lists every output."""
-    case = load_case("bundle_shear", {"run.end_time": 0.5, "run.output_interval": 0.1})
+    case = load_case("bundle_shear", {"run.end_time": 0.5, "output.interval": 0.1})
     run_bundle_case(case, tmp_path)
     out = tmp_path
     assert (out / "history.csv").is_file() and (out / "summary.json").is_file()
@@ -81,7 +81,7 @@ def test_squeeze_bundles_follow_jeffery_ibof_and_map_the_fibers(tmp_path):
     """squeeze_bundles (1 % fibers, contacts with friction and lubrication) for 0.4 s: the
     bundles' global A_xx, A_yy, A_zz follow Jeffery + IBOF for the same flow within 0.03,
     bundle lengths stay within 1 % and the fibers are mapped."""
-    case = load_case("squeeze_bundles", {"run.end_time": 0.4, "run.checkpoint_interval": 50})
+    case = load_case("squeeze_bundles", {"run.end_time": 0.4, "output.checkpoint_interval": 50})
     result = run_bundle_case(case, tmp_path)
     history = _history(tmp_path)
     for component in ("A_xx", "A_yy", "A_zz"):
@@ -98,10 +98,10 @@ def test_squeeze_bundles_follow_jeffery_ibof_and_map_the_fibers(tmp_path):
 
 
 def test_bundle_run_restarts_from_its_checkpoint(tmp_path):
-    case = load_case("bundle_shear", {"run.end_time": 0.3, "run.checkpoint_interval": 100})
+    case = load_case("bundle_shear", {"run.end_time": 0.3, "output.checkpoint_interval": 100})
     first = run_bundle_case(case, tmp_path / "a")
     (tmp_path / "b").mkdir()
-    partial = load_case("bundle_shear", {"run.end_time": 0.1, "run.checkpoint_interval": 100})
+    partial = load_case("bundle_shear", {"run.end_time": 0.1, "output.checkpoint_interval": 100})
     run_bundle_case(partial, tmp_path / "b")
     resumed = run_bundle_case(case, tmp_path / "b", restart=True)
     assert len(resumed.rows) == len(first.rows)
@@ -136,7 +136,7 @@ def test_grid_series_roundtrip_drives_bundles(tmp_path):
         {"flow": {"kind": "grid", "path": str(tmp_path / "fields.pvd")},
          "line": [{"center": [0.005, 0.003, 0.0015], "angle": 30.0, "length": 0.002,
                    "elements": 2, "area": 3.1416e-8}],
-         "run.end_time": 0.5, "run.max_step": 0.01, "run.output_interval": 0.1},
+         "run.end_time": 0.5, "run.max_step": 0.01, "output.interval": 0.1},
     )  # fmt: skip
     result = run_bundle_case(case, tmp_path / "run")
     moved = np.array(result.rows)[-1]
@@ -184,7 +184,7 @@ def test_cli_bundles_runs_a_case_file(tmp_path):
         'name = "one"\nsolver = "bundles"\n[flow]\nkind = "planar_elongation"\nrate = 1.0\n'
         "[[line]]\nangle = 30.0\nlength = 0.005\nelements = 3\n"
         "[interaction]\nenabled = false\n[run]\nend_time = 0.05\nmax_step = 0.005\n"
-        "output_interval = 0.05\n"
+        "[output]\ninterval = 0.05\n"
     )
     result = CliRunner().invoke(app, ["bundles", str(case), "--out", str(tmp_path / "r")])
     assert result.exit_code == 0, result.output
@@ -202,9 +202,7 @@ def test_bundles_ride_a_3d_flow_run_inside_its_mold(tmp_path):
     z0 h / h0."""
     from smcsim.simulation.flow import run_flow_case
 
-    flow_case = load_case(
-        "linear_compression_3d", {"run.final_gap": 0.004, "run.output_interval": 0.1}
-    )
+    flow_case = load_case("linear_compression_3d", {"run.final_gap": 0.004, "output.interval": 0.1})
     run_flow_case(flow_case, tmp_path / "flow")
     case = load_case(
         "bundle_shear",
@@ -214,7 +212,7 @@ def test_bundles_ride_a_3d_flow_run_inside_its_mold(tmp_path):
                    "elements": 4, "area": 3.1416e-8},
                   {"center": [0.02, 0.025, 0.004], "angle": 45.0, "length": 0.005,
                    "elements": 4, "area": 3.1416e-8}],
-         "run.end_time": 0.59, "run.max_step": 0.005, "run.output_interval": 0.59},
+         "run.end_time": 0.59, "run.max_step": 0.005, "output.interval": 0.59},
     )  # fmt: skip
     result = run_bundle_case(case, tmp_path / "bundles")
     mesh = read_vtp(tmp_path / "bundles" / "bundles" / "bundles_00001.vtp")
@@ -259,7 +257,7 @@ def test_squeeze_bundles_at_25_percent_match_the_thesis_contact_count(tmp_path):
              "elements": 10, "volume_fraction": 0.25, "area": 3.1416e-8, "width": 5e-4}  # fmt: skip
     case = load_case(
         "squeeze_bundles",
-        {"stack": [stack], "run.end_time": 0.3, "run.output_interval": 0.1,
+        {"stack": [stack], "run.end_time": 0.3, "output.interval": 0.1,
          "mapping.spacing": None},
     )  # fmt: skip
     result = run_bundle_case(case, tmp_path)

@@ -99,24 +99,41 @@ def test_the_default_orientation_is_folgar_tucker_with_ci():
 
 
 def test_rheometer_orientation_model_without_ci_is_refused():
-    message = refusal({"solver": "rheometer", "fibers": {"orientation_model": "folgar_tucker"}})
+    message = refusal({"solver": "rheometer", "orientation": {"model": "folgar_tucker"}})
     assert (
-        "fibers.parameters = {}: model 'folgar_tucker' with Ci = 0.0 runs as Jeffery's" in message
+        "orientation.parameters = {}: model 'folgar_tucker' with Ci = 0.0 runs as Jeffery's"
+        in message
     )
-    fibers = {"orientation_model": "folgar_tucker", "parameters": {"Ci": 0.01}}
-    assert accepted({"solver": "rheometer", "fibers": fibers}) == []
-    assert accepted({"solver": "rheometer", "fibers": {"orientation_model": "none"}}) == []
+    orientation = {"model": "folgar_tucker", "parameters": {"Ci": 0.01}}
+    assert accepted({"solver": "rheometer", "orientation": orientation}) == []
+    assert accepted({"solver": "rheometer", "orientation": {"model": "none"}}) == []
 
 
 def test_macro_comparison_with_a_model_that_has_no_parameters_is_refused():
-    """[macro] passes no parameters to orientation.evolve: every model but Jeffery would
-    run as Jeffery there."""
-    message = refusal({"solver": "bundles", "line": LINE,
-                       "macro": {"enabled": True, "model": "folgar_tucker"}})  # fmt: skip
-    assert "macro.model = 'folgar_tucker': runs as Jeffery's model" in message
-    assert "(expected 'jeffery')" in message
-    assert accepted({"solver": "bundles", "line": LINE,
-                     "macro": {"enabled": False, "model": "folgar_tucker"}}) == []  # fmt: skip
+    """The macro comparison runs orientation.evolve with the case's [orientation] model and
+    parameters: a model other than Jeffery's without its interaction parameter would run
+    as Jeffery there; with the parameter it is accepted."""
+    message = refusal({"solver": "bundles", "line": LINE, "macro": {"enabled": True},
+                       "orientation": {"model": "folgar_tucker"}})  # fmt: skip
+    assert (
+        "orientation.parameters = {}: model 'folgar_tucker' with Ci = 0.0 runs as Jeffery's model"
+    ) in message
+    assert "or the model 'jeffery')" in message
+    orientation = {"model": "folgar_tucker", "parameters": {"Ci": 0.01}}
+    for enabled in (True, False):
+        assert accepted({"solver": "bundles", "line": LINE, "macro": {"enabled": enabled},
+                         "orientation": orientation}) == []  # fmt: skip
+
+
+def test_macro_comparison_without_an_orientation_model_is_refused():
+    message = refusal({"solver": "bundles", "line": LINE, "macro": {"enabled": True},
+                       "orientation": {"model": "none"}})  # fmt: skip
+    assert (
+        "orientation.model = 'none': the macro comparison needs an orientation model "
+        "(expected a registered model, e.g. 'jeffery')"
+    ) in message
+    assert accepted({"solver": "bundles", "line": LINE, "macro": {"enabled": False},
+                     "orientation": {"model": "none"}}) == []  # fmt: skip
 
 
 # -- 2. squeeze flow whose plates meet before the end ----------------------------------------
@@ -235,7 +252,7 @@ def test_press_pair_above_the_charge_beyond_the_last_one_used_is_refused():
     message = refusal(rheometer([[0.02, 1e-3], [0.01, 1e-3], [0.004, 1e-3]]))
     assert (
         "press.profile[0] = (0.02, 0.001): the gap 0.02 m is never reached and sets no speed: "
-        "it lies above charge.thickness = 0.005 m, where the press starts"
+        "it lies above charge[0].size[2] = 0.005 m, where the press starts"
     ) in message
 
 
@@ -308,9 +325,9 @@ def test_patch_swept_temperature_outside_the_material_data_is_refused():
 
 def test_rheometer_checkpoint_interval_comes_from_the_case(tmp_path):
     assert rheometer_driver.CHECKPOINT_INTERVAL == 100
-    assert load_case("press_rheometer_50").run.checkpoint_interval == 100
-    changes = {"run.cells": 10, "run.time_step": 0.02, "run.end_time": 0.14,
-               "run.checkpoint_interval": 3}  # fmt: skip
+    assert load_case("press_rheometer_50").output.checkpoint_interval == 100
+    changes = {"grid.cells": 10, "run.time_step": 0.02, "run.end_time": 0.14,
+               "output.checkpoint_interval": 3}  # fmt: skip
     simulation, _ = rheometer_driver.rheometer_simulation(
         load_case("press_rheometer_50", changes), tmp_path, plots=False
     )
@@ -318,15 +335,15 @@ def test_rheometer_checkpoint_interval_comes_from_the_case(tmp_path):
     assert len(simulation.run().rows) == 8  # t = 0 and 7 steps
     names = sorted(p.name for p in (tmp_path / "checkpoints").glob("checkpoint_*.h5"))
     assert names == ["checkpoint_000003.h5", "checkpoint_000006.h5"]
-    assert "run.checkpoint_interval = 0: Input should be greater than or equal to 1" in refusal(
-        {"solver": "rheometer", "run": {"checkpoint_interval": 0}}
+    assert "output.checkpoint_interval = 0: Input should be greater than or equal to 1" in (
+        refusal({"solver": "rheometer", "output": {"checkpoint_interval": 0}})
     )
 
 
 def test_patch_checkpoint_interval_and_max_steps_come_from_the_case(tmp_path):
     assert patch_driver.CHECKPOINT_INTERVAL == 50
     assert parse_case({"solver": "patch"}).run.max_steps is None
-    changes = {"sweep": {}, "run.steps": 20, "run.checkpoint_interval": 2, "run.max_steps": 5}
+    changes = {"sweep": {}, "run.steps": 20, "output.checkpoint_interval": 2, "run.max_steps": 5}
     simulation = patch_driver.patch_simulation(load_case("patch_single_element", changes), tmp_path)
     assert (simulation.checkpoint_interval, simulation.max_steps) == (2, 5)
     result = simulation.run()
@@ -355,3 +372,126 @@ def test_table_check_prints_the_table_name_without_its_contents():
 def test_dict_valued_key_still_shows_its_value():
     message = refusal({"orientation": {"model": "jeffery", "parameters": {"Ci": 0.1}}})
     assert "orientation.parameters = {'Ci': 0.1}: orientation model 'jeffery' got" in message
+
+
+# -- keys that moved name their new place ----------------------------------------------------
+
+LINE_CASE = {"solver": "bundles", "line": LINE}
+"""The smallest bundle case, to which a test adds one old key."""
+
+
+@pytest.mark.parametrize(
+    ("data", "line"),
+    [
+        ({"solver": "flow", "run": {"final_gap": 0.004, "output_interval": 1.0}},
+         "run.output_interval = 1.0: moved to output.interval"),
+        (LINE_CASE | {"run": {"output_interval": 0.5}},
+         "run.output_interval = 0.5: moved to output.interval"),
+        ({"solver": "rheometer", "run": {"checkpoint_interval": 5}},
+         "run.checkpoint_interval = 5: moved to output.checkpoint_interval"),
+        ({"solver": "orientation", "run": {"outputs": 11}},
+         "run.outputs = 11: moved to output.count"),
+        ({"solver": "patch", "run": {"outputs": 3}}, "run.outputs = 3: moved to output.count"),
+        ({"solver": "rheometer", "charge": {"length": 0.4, "thickness": 0.005}},
+         "charge = {'length': 0.4, 'thickness': 0.005}: moved to [[charge]] (an array of "
+         "tables) with origin = [0, 0, 0], size = [length, width, thickness]"),
+        ({"solver": "rheometer", "sensors": [0.1, 0.3]},
+         "sensors = [0.1, 0.3]: moved to [sensors] positions = [[x, y], ...]"),
+        ({"solver": "rheometer", "run": {"cells": 30}}, "run.cells = 30: moved to grid.cells"),
+        ({"solver": "rheometer", "fibers": {"orientation_model": "jeffery"}},
+         "fibers.orientation_model = 'jeffery': moved to orientation.model"),
+        ({"solver": "rheometer", "fibers": {"closure": "hybrid"}},
+         "fibers.closure = 'hybrid': moved to orientation.closure"),
+        ({"solver": "rheometer", "fibers": {"parameters": {"Ci": 0.01}}},
+         "fibers.parameters = {'Ci': 0.01}: moved to orientation.parameters"),
+        ({"solver": "flow", "run": {"final_gap": 0.004}, "sensors": [[0.01, 0.02]]},
+         "sensors = [[0.01, 0.02]]: moved to [sensors] positions = [[x, y], ...]"),
+        (LINE_CASE | {"macro": {"enabled": True, "model": "jeffery"}},
+         "macro.model = 'jeffery': moved to orientation.model"),
+        (LINE_CASE | {"macro": {"closure": "ibof"}},
+         "macro.closure = 'ibof': moved to orientation.closure"),
+        (LINE_CASE | {"macro": {"aspect_ratio": 50.0}},
+         "macro.aspect_ratio = 50.0: moved to fibers.aspect_ratio"),
+        (LINE_CASE | {"macro": {"equivalent": "zhang"}},
+         "macro.equivalent = 'zhang': moved to fibers.equivalent_aspect_ratio"),
+    ],
+)  # fmt: skip
+def test_old_keys_name_the_new_key(data, line):
+    """A key of the case language before the shared tables is refused with one line that
+    names its new place (``table.old = value: moved to new.key``)."""
+    assert f"  {line}" in refusal(data).splitlines()
+
+
+@pytest.mark.parametrize("solver", ["orientation", "bundles"])
+def test_old_shear_flow_kind_names_the_new_name(solver):
+    data = {"solver": solver, "flow": {"kind": "shear"}} | (
+        {"line": LINE} if solver == "bundles" else {}
+    )
+    assert "  flow.kind = 'shear': renamed: write 'simple_shear'" in refusal(data).splitlines()
+    assert parse_case({**data, "flow": {"kind": "simple_shear"}}).flow.kind == "simple_shear"
+
+
+# -- the 1D press rheometer takes one charge at the closed end over the mold width ------------
+
+
+def one_charge(**changes) -> dict:
+    """The default rheometer charge (0.4 x 0.45 x 0.005 m at the origin) with ``changes``."""
+    return {"origin": [0.0, 0.0, 0.0], "size": [0.4, 0.45, 0.005]} | changes
+
+
+@pytest.mark.parametrize(
+    ("data", "text"),
+    [
+        ({"charge": [one_charge(origin=[0.1, 0.0, 0.0])]},
+         "charge[0].origin = (0.1, 0.0, 0.0) m: the 1D model lays the charge at the closed end "
+         "x = 0 on the lower mold (expected [0.0, 0.0, 0.0])"),
+        ({"charge": [one_charge(origin=[0.0, 0.0, 0.001])]},
+         "charge[0].origin = (0.0, 0.0, 0.001) m: the 1D model lays the charge at the closed end"),
+        ({"charge": [one_charge(size=[0.4, 0.3, 0.005])]},
+         "charge[0].size[1] = 0.3 m: the 1D model takes a charge over the whole mold width "
+         "(expected mold.width = 0.45 m)"),
+        ({"charge": [one_charge(), one_charge()]},
+         "charge = '2 stacks': the 1D press rheometer takes one charge "
+         "(expected one [[charge]])"),
+        ({"material": {"compressible": False}},
+         "material.compressible = False: the 1D press rheometer is compressible (its pressure "
+         "follows the equation of state) (expected true)"),
+        ({"charge": [one_charge(size=[0.9, 0.45, 0.005])]},
+         "charge[0].size[0] = 0.9 m: the charge is longer than mold.length = 0.8 m "
+         "(expected <= 0.8 m)"),
+        ({"charge": [one_charge(draped=True)]},
+         "charge[0].draped = True: the 1D mold is flat (expected false)"),
+        ({"mold": {"gap": 0.004}},
+         "mold.gap = 0.004 m: the charge is thicker than the gap "
+         "(expected >= charge[0].size[2] = 0.005 m)"),
+        ({"run": {"final_gap": 0.006}},
+         "run.final_gap = 0.006 m: not below the charge thickness "
+         "(expected < charge[0].size[2] = 0.005 m)"),
+        ({"sensors": {"positions": [[0.3, 0.2], [0.3, 0.5]]}},
+         "sensors.positions[1] = (0.3, 0.5) m: outside the mold "
+         "(expected x in [0, 0.8], y in [0, 0.45])"),
+        ({"grid": {"spacing": [0.3, 0.45, 0.001]}},
+         "grid.spacing = (0.3, 0.45, 0.001) m: fewer than 2 cells over the charge "
+         "(expected spacing[0] <= 0.2 m)"),
+    ],
+)  # fmt: skip
+def test_rheometer_refuses_what_the_1d_model_cannot_run(data, text):
+    """The 1D model (thesis 4.2) lays one compressible charge at the closed end x = 0 over
+    the whole mold width; the field that breaks this is named."""
+    assert text in refusal({"solver": "rheometer"} | data)
+
+
+def test_rheometer_reads_the_shared_tables():
+    """The one charge, the sensors' x and the grid as the 1D model takes them; ``spacing``
+    gives cells = round(charge length / dx)."""
+    case = parse_case({"solver": "rheometer", "charge": [one_charge(size=[0.3, 0.45, 0.004])],
+                       "sensors": {"positions": [[0.1, 0.225], [0.5, 0.0]]},
+                       "grid": {"spacing": [0.007, 0.45, 0.001]}})  # fmt: skip
+    assert (case.stack_length, case.initial_gap) == (0.3, 0.004)
+    assert case.sensor_positions == (0.1, 0.5)
+    assert case.cells == 43  # 0.3 / 0.007 = 42.9
+    assert parse_case({"solver": "rheometer", "grid": {"cells": 12}}).cells == 12
+    assert parse_case({"solver": "rheometer"}).cells == 50
+    assert "give grid.cells or grid.spacing, not both" in refusal(
+        {"solver": "rheometer", "grid": {"cells": 12, "spacing": [0.01, 0.45, 0.001]}}
+    )

@@ -52,7 +52,7 @@ def every_step_flow(tmp_path_factory):
     """linear_compression_3d to 0.5 s with its fields written at every step (0.02 s)."""
     case = load_case(
         "linear_compression_3d",
-        {"run.final_gap": None, "run.end_time": 0.5, "run.output_interval": FRAME},
+        {"run.final_gap": None, "run.end_time": 0.5, "output.interval": FRAME},
     )
     out = tmp_path_factory.mktemp("every_step_flow")
     result = run_flow_case(case, out)
@@ -68,7 +68,7 @@ def _series_case(flow_out, lines, end_time: float, max_step: float):
         {"flow": {"kind": "grid", "path": str(flow_out / "fields.pvd"),
                   "flow_case": "linear_compression_3d"},
          "line": lines, "run.courant": 1.0, "run.max_step": max_step,
-         "run.end_time": end_time, "run.output_interval": FRAME},
+         "run.end_time": end_time, "output.interval": FRAME},
     )  # fmt: skip
 
 
@@ -80,9 +80,7 @@ def test_bundles_follow_the_plug_flow_of_a_live_linear_compression_3d_run(tmp_pa
     between the plates, and a bundle at 45 degrees turns affinely to atan(h / h0)
     (measured 38.706 against 38.660 degrees) while sinking to z0 h / h0 within 1 %
     (measured +0.13 %). The fluid does not feel the bundles."""
-    flow_case = load_case(
-        "linear_compression_3d", {"run.final_gap": 0.004, "run.output_interval": 0.1}
-    )
+    flow_case = load_case("linear_compression_3d", {"run.final_gap": 0.004, "output.interval": 0.1})
     bundle_case = load_case(
         "bundle_shear",
         {"line": [{"center": [0.03, 0.025, 0.0025], "angle": 0.0, "length": 0.005,
@@ -196,7 +194,7 @@ def test_restart_of_a_coupled_run_equals_the_uninterrupted_run(tmp_path):
     forces of ~0.1 N that cancels to round-off, compared with atol 1e-9 N."""
     flow_case = load_case(
         "linear_compression_3d",
-        {"run.final_gap": 0.004, "run.output_interval": 0.1, "run.checkpoint_interval": 10},
+        {"run.final_gap": 0.004, "output.interval": 0.1, "output.checkpoint_interval": 10},
     )
     bundle_case = load_case(
         "bundle_shear",

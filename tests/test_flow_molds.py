@@ -90,7 +90,7 @@ def test_ribbed_plate_grooves_on_the_grid(spacing, columns):
 
 
 def run_ribbed_plate(tmp_path, overrides):
-    case = load_case("ribbed_plate", {"run.output_interval": 10.0, **overrides})
+    case = load_case("ribbed_plate", {"output.interval": 10.0, **overrides})
     result = run_flow_case(case, tmp_path)
     model = build_flow_model(case)
     volume, mass, layout = final_state(model, result, tmp_path)
@@ -138,7 +138,7 @@ DOME_STACKS = 2 * 0.03 * 0.08 * 0.0053
 
 
 def run_dome(tmp_path, overrides):
-    case = load_case("dome_split", {"run.output_interval": 10.0, **overrides})
+    case = load_case("dome_split", {"output.interval": 10.0, **overrides})
     result = run_flow_case(case, tmp_path)
     model = build_flow_model(case)
     assert result.summary["error"] is None

@@ -40,23 +40,26 @@ def rheometer_counterpart(case: CavityFlowCase) -> RheometerCase:
     assert stack.origin == (0.0, 0.0, 0.0) and stack.size[1] == case.mold.width
     data = load_case("press_rheometer_50").model_dump()
     data["mold"].update(length=case.mold.length, width=case.mold.width)
-    data["charge"] = {
-        "length": stack.size[0],
-        "thickness": stack.size[2],
-        "temperature": stack.temperature,
-    }
+    data["charge"] = [
+        {
+            "origin": [0.0, 0.0, 0.0],
+            "size": [stack.size[0], case.mold.width, stack.size[2]],
+            "temperature": stack.temperature,
+        }
+    ]
     data["material"] = {
         "density": case.material.density,
         "viscosity": case.material.viscosity.model_dump(),
         "eos": {"model": "linear", "bulk_modulus": STIFF_BULK_MODULUS},
         "thermal": None,
     }
-    data["fibers"] = {"volume_fraction": 0.0, "suspension": "none", "orientation_model": "none"}
+    data["fibers"] = {"volume_fraction": 0.0, "suspension": "none"}
+    data["orientation"] = {"model": "none"}
     data["friction"] = case.friction.model_dump()
     data["press"] = case.press.model_dump()
     if data["press"]["damping_gain"] is None:  # the 3D default of an incompressible charge
         data["press"]["damping_gain"] = 0.0
-    data["sensors"] = [x for x, _ in case.sensors]
+    data["sensors"] = {"positions": case.sensors.positions}
     data["run"].update(end_time=case.run.end_time, final_gap=case.run.final_gap)
     return parse_case(data, source="1D counterpart of " + case.name)
 
@@ -93,7 +96,7 @@ def quiet(case: CavityFlowCase) -> CavityFlowCase:
     """``case`` writing fields only at the end and no checkpoints (a third less run time;
     the output times also cap the steps, which changes the forces by < 0.1 %)."""
     return with_changes(
-        case, run={"output_interval": case.run.end_time, "checkpoint_interval": 100_000}
+        case, output={"interval": case.run.end_time, "checkpoint_interval": 100_000}
     )
 
 
@@ -117,8 +120,8 @@ def test_case_is_the_isothermal_incompressible_rheometer(case):
     assert stack.size[0] * stack.size[2] / case.mold.length == pytest.approx(case.run.final_gap)
     assert case.material.thermal is None and not case.material.compressible
     assert case.press.max_force == 4.4e6 and case.press.profile[0][1] == 1.0e-3
-    assert [x for x, _ in case.sensors] == load_case("press_rheometer_50").sensors
-    assert all(y == 0.225 for _, y in case.sensors)
+    assert case.sensors.positions == load_case("press_rheometer_50").sensors.positions
+    assert all(y == 0.225 for _, y in case.sensors.positions)
     model = build_flow_model(case)  # runs grid.check_gap_resolution(final_gap)
     assert case.run.final_gap / model.grid.spacing[2] >= 2 - 1e-9
 
@@ -182,7 +185,7 @@ def test_sensors_read_zero_before_the_front_and_positive_after(case, run_3d):
     (stack,) = case.charge
     front = stack.size[0] * stack.size[2] / run_3d.column("gap_m")
     reached = 0
-    for k, (x, _) in enumerate(case.sensors):
+    for k, (x, _) in enumerate(case.sensors.positions):
         reading = run_3d.column(f"sensor_{k + 1}_Pa")
         assert np.all(reading[front < x - 2 * dx] == 0.0), x
         assert np.all(reading[front > x + 2 * dx] > 0.0), x

@@ -59,7 +59,10 @@ def test_linear_compression_3d_case_matches_eq_4_49(tmp_path):
 def small_square_stack():
     case = load_case("square_stack")
     return case.model_copy(
-        update={"run": case.run.model_copy(update={"final_gap": 0.009, "output_interval": 10.0})}
+        update={
+            "run": case.run.model_copy(update={"final_gap": 0.009}),
+            "output": case.output.model_copy(update={"interval": 10.0}),
+        }
     )
 
 
@@ -88,7 +91,10 @@ def test_restart_reproduces_the_uninterrupted_run(tmp_path):
     uninterrupted run to within the solver tolerance."""
     case = load_case("linear_compression_3d")
     short = case.model_copy(
-        update={"run": case.run.model_copy(update={"final_gap": 0.004, "checkpoint_interval": 20})}
+        update={
+            "run": case.run.model_copy(update={"final_gap": 0.004}),
+            "output": case.output.model_copy(update={"checkpoint_interval": 20}),
+        }
     )
     reference = run_flow_case(short, tmp_path / "reference")
     stopped = short.model_copy(update={"run": short.run.model_copy(update={"max_steps": 30})})
@@ -115,7 +121,8 @@ def test_restart_keeps_the_charge_tracer(tmp_path):
         {"origin": [0.0, 0.0, 0.0], "size": [0.02, 0.02, 0.004]},
         {"origin": [0.08, 0.0, 0.0], "size": [0.02, 0.02, 0.004]},
     ]
-    data["run"].update(final_gap=0.0025, checkpoint_interval=10, output_interval=100.0)
+    data["run"].update(final_gap=0.0025)
+    data["output"].update(checkpoint_interval=10, interval=100.0)
     two = parse_case(data)
     run_flow_case(two, tmp_path / "reference")
     stopped = two.model_copy(update={"run": two.run.model_copy(update={"max_steps": 15})})

@@ -21,7 +21,7 @@ from smcsim.simulation.patch import (
     run_patch_case,
 )
 
-BIAS = {"run.end_time": 0.36, "run.steps": 18, "run.outputs": 4, "mesh.element_size": 0.0078}
+BIAS = {"run.end_time": 0.36, "run.steps": 18, "output.count": 4, "mesh.element_size": 0.0078}
 """The bias-extension case to 3 mm in 18 steps on 21 x 10 quads: the stitching and the
 matrix damage (Newton iterations, viscous strain and damage carried from step to step)."""
 

@@ -46,7 +46,7 @@ def test_bias_extension_smoke_writes_paraview_fields(tmp_path):
     """The bias-extension case to 2 mm in 12 steps: the VTU files read back with meshio
     carry the documented fields; damage starts and never decreases."""
     case = load_case(
-        "patch_bias_extension", {"run.end_time": 0.24, "run.steps": 12, "run.outputs": 3}
+        "patch_bias_extension", {"run.end_time": 0.24, "run.steps": 12, "output.count": 3}
     )
     (run,) = run_patch_case(case, tmp_path)
     history = read_history(tmp_path / "history.csv")
@@ -127,7 +127,8 @@ def test_a_case_under_force_control_reports_the_applied_force(tmp_path):
         {"name": "pull", "nodes": "top", "force": (0.0, 40.0, 0.0), "table": [(0, 0), (1, 1)]}
     ]
     data["history"]["boundary"] = "pull"
-    data["run"].update(end_time=1.0, steps=5, outputs=2)
+    data["run"].update(end_time=1.0, steps=5)
+    data["output"]["count"] = 2
     data["sweep"] = {}
     from smcsim.io.schema import parse_case
 

@@ -48,7 +48,7 @@ def compliant_linear_compression():
     data = load_case("linear_compression_3d").model_dump()
     data["material"]["compressible"] = False
     data["press"]["stiffness"] = STIFFNESS
-    data["run"]["output_interval"] = 10.0
+    data["output"]["interval"] = 10.0
     return parse_case(data)
 
 

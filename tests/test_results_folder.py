@@ -23,9 +23,12 @@ from smcsim.simulation.flow import run_flow_case
 from tests.test_flow_run import _write_small_case
 
 
-def tiny_flow(tmp_path, **run):
+def tiny_flow(tmp_path, output=None, **run):
+    """The small flow case of test_flow_run with fields written only at the end, ``output``
+    changes to its [output] table and ``run`` changes to its [run] table."""
     data = load_case(_write_small_case(tmp_path)).model_dump()
-    data["run"].update(output_interval=100.0, **run)
+    data["run"].update(**run)
+    data["output"].update({"interval": 100.0, **(output or {})})
     return parse_case(data)
 
 
@@ -52,7 +55,10 @@ def test_out_in_a_read_only_folder_is_refused(tmp_path):
 
 def test_case_digest_ignores_where_a_run_ends_and_nothing_else(tmp_path):
     case = tiny_flow(tmp_path).model_dump()
-    longer = tiny_flow(tmp_path, max_steps=7, final_gap=0.0025, checkpoint_interval=3)
+    longer = tiny_flow(
+        tmp_path, {"interval": 0.5, "checkpoint_interval": 3}, max_steps=7, final_gap=0.0025,
+        end_time=2.0,
+    )  # fmt: skip
     assert case_digest(longer.model_dump()) == case_digest(case)
     other = tiny_flow(tmp_path).model_dump()
     other["material"]["viscosity"]["viscosity"] = 2.0e5
@@ -66,9 +72,9 @@ def test_a_new_run_clears_the_checkpoints_an_older_run_left(tmp_path):
     none of its own (interval above its step count): its --restart must not resume the
     older run, so the folder has no checkpoint and the restart is refused."""
     out = tmp_path / "out"
-    run_flow_case(tiny_flow(tmp_path, checkpoint_interval=1, max_steps=4), out)
+    run_flow_case(tiny_flow(tmp_path, {"checkpoint_interval": 1}, max_steps=4), out)
     assert sorted((out / "checkpoints").glob("checkpoint_*.h5"))
-    other = tiny_flow(tmp_path, checkpoint_interval=10_000)
+    other = tiny_flow(tmp_path, {"checkpoint_interval": 10_000})
     other = other.model_copy(update={"name": "other"})
     run_flow_case(other, out)
     assert not sorted((out / "checkpoints").glob("checkpoint_*.h5"))
@@ -78,7 +84,7 @@ def test_a_new_run_clears_the_checkpoints_an_older_run_left(tmp_path):
 
 def test_restart_refuses_another_cases_checkpoint_and_touches_no_output(tmp_path):
     out = tmp_path / "out"
-    run_flow_case(tiny_flow(tmp_path, checkpoint_interval=2, max_steps=4), out)
+    run_flow_case(tiny_flow(tmp_path, {"checkpoint_interval": 2}, max_steps=4), out)
     before = {path: path.read_bytes() for path in out.rglob("*") if path.is_file()}
     data = tiny_flow(tmp_path).model_dump()
     data["grid"]["spacing"] = [0.0025, 0.02, 0.001]
@@ -92,7 +98,10 @@ def test_restart_refuses_another_cases_checkpoint_and_touches_no_output(tmp_path
 def test_bundle_restart_refuses_another_cases_checkpoint(tmp_path):
     case = load_case("bundle_shear")
     short = case.model_copy(
-        update={"run": case.run.model_copy(update={"end_time": 0.05, "checkpoint_interval": 5})}
+        update={
+            "run": case.run.model_copy(update={"end_time": 0.05}),
+            "output": case.output.model_copy(update={"checkpoint_interval": 5}),
+        }
     )
     out = tmp_path / "bundles"
     run_bundle_case(short, out)
@@ -109,7 +118,9 @@ def test_result_files_are_readable_by_others(tmp_path):
     previous = os.umask(0o022)
     try:
         path = write_json(tmp_path / "summary.json", {"a": 1})
-        run_flow_case(tiny_flow(tmp_path, checkpoint_interval=1, max_steps=2), tmp_path / "run")
+        run_flow_case(
+            tiny_flow(tmp_path, {"checkpoint_interval": 1}, max_steps=2), tmp_path / "run"
+        )
     finally:
         os.umask(previous)
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
@@ -143,7 +154,7 @@ def test_an_interrupted_flow_run_writes_its_history_and_can_restart(tmp_path):
     every 2 steps): history.csv holds the 3 rows so far, summary.json says where it
     stopped, the interrupt propagates, and --restart continues from the checkpoint of step
     2 to the end of the uninterrupted run, with as many rows."""
-    case = tiny_flow(tmp_path, checkpoint_interval=2)
+    case = tiny_flow(tmp_path, {"checkpoint_interval": 2})
     out = tmp_path / "run"
     with pytest.raises(KeyboardInterrupt):
         run_flow_case(case, out, progress=interrupt_after(3))

@@ -25,7 +25,7 @@ from smcsim.simulation.rheometer import (
     run_rheometer_case,
 )
 
-SMALL = {"run.cells": 10, "run.time_step": 0.02}
+SMALL = {"grid.cells": 10, "run.time_step": 0.02}
 STIFF = {"press.stiffness": 2.2e10}
 
 
@@ -103,7 +103,7 @@ def test_interrupted_sweep_keeps_its_history_and_restarts(tmp_path):
     the rows t = 0 ... 0.5 s of the uninterrupted run and a summary whose error says where
     it stopped. Neither run reached a checkpoint (50 steps), so restarting the sweep
     starts both afresh and completes them."""
-    cases = [("first", small_case(1.0)), ("second", small_case(1.0, **{"run.cells": 12}))]
+    cases = [("first", small_case(1.0)), ("second", small_case(1.0, **{"grid.cells": 12}))]
     full = [simulate(build_rheometer_setup(case)).table()[1] for _, case in cases]
 
     def stop(index, time, gap):

@@ -77,7 +77,7 @@ class Decay:
         (out / "finished.txt").write_text("done")
 
 
-CASE = {"name": "decay", "run": {"end_time": 1.0, "output_interval": 0.25}}
+CASE = {"name": "decay", "run": {"end_time": 1.0}, "output": {"interval": 0.25}}
 
 
 def simulate(out, model=None, **options):
