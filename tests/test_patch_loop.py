@@ -80,13 +80,13 @@ def test_interrupted_sweep_keeps_its_history_and_restarts(tmp_path):
 
     with pytest.raises(KeyboardInterrupt, match="results so far"):
         run_patch_case(case, tmp_path / "sweep", progress=interrupt)
-    kept = history(tmp_path / "sweep" / "run_1")
+    kept = history(tmp_path / "sweep" / "run_2")
     assert len(kept) == 241
-    np.testing.assert_array_equal(kept, history(tmp_path / "reference" / "run_1")[:241])
-    summary = json.loads((tmp_path / "sweep" / "run_1" / "summary.json").read_text())
+    np.testing.assert_array_equal(kept, history(tmp_path / "reference" / "run_2")[:241])
+    summary = json.loads((tmp_path / "sweep" / "run_2" / "summary.json").read_text())
     assert summary["error"].startswith("interrupted at t = 1.2 s")
-    assert not (tmp_path / "sweep" / "run_2").exists()
-    assert (tmp_path / "sweep" / "run_1" / "plots" / "damage.png").is_file()
+    assert not (tmp_path / "sweep" / "run_3").exists()
+    assert (tmp_path / "sweep" / "run_2" / "plots" / "damage.png").is_file()
 
     restarted = run_patch_case(case, tmp_path / "sweep", restart=True)
     for run, expected in zip(restarted, reference, strict=True):

@@ -35,11 +35,11 @@ def test_single_element_case_overlays_three_fracture_energies(tmp_path):
         assert run["displacement_at_max_force_m"] == pytest.approx(0.0488e-3, rel=0.01)
     damage = [r["max_matrix_damage"] for r in runs]
     assert damage[0] == pytest.approx(0.999) and damage[0] > damage[1] > damage[2] > 0.0
-    history = read_history(tmp_path / "run_1" / "history.csv")
+    history = read_history(tmp_path / "run_2" / "history.csv")
     assert list(history.dtype.names) == list(HISTORY_COLUMNS)
     assert history["nominal_stress_Pa"][-1] == pytest.approx(0.0, abs=1e3)  # unloaded
     for name in ("force_displacement.png", "damage.png"):
-        assert (tmp_path / "run_0" / "plots" / name).stat().st_size > 0
+        assert (tmp_path / "run_1" / "plots" / name).stat().st_size > 0
 
 
 def test_bias_extension_smoke_writes_paraview_fields(tmp_path):
