@@ -12,11 +12,15 @@ edge are in). A plain stack must lie inside the cavity entirely; a stack with
 ``fills_cavity=True`` (as made by :func:`stack_below_height`) may reach below the lower
 mold, above the upper one and outside the outline, and fills the cavity from the lower
 mold up to the box top or the upper mold, whichever is lower; so it is never thicker than
-the gap. An :class:`Insert` (a placeholder for a patch) is a box in the cavity that closes
-its volume for the flow.
+the gap. An :class:`Insert` is a box that rests on the lower mold (a metal insert: its
+bottom at or below the lower mold over its whole footprint, its top below the upper mold);
+it closes its volume for the flow, and the flow solver sees the cavity's lower bound
+raised to its top in its footprint
+(:func:`~smcsim.geometry.fractions.column_bounds`).
 
 :func:`check_charges` raises ``ValueError`` before any computation for a box outside the
-mold, a stack thicker than the gap, a box outside the cavity and overlapping boxes.
+mold, a stack thicker than the gap, a box outside the cavity, an insert that floats above
+the lower mold or reaches the upper mold, and overlapping boxes.
 The mold surfaces are bilinear between raster nodes, so their extremes over a footprint
 lie at the footprint corners or on raster lines; the checks sample exactly those points.
 """
@@ -121,7 +125,10 @@ class Stack(_Box):
 
 @dataclass(frozen=True, kw_only=True)
 class Insert(_Box):
-    """A box ``origin`` (lower corner) + ``size`` (m) in the cavity that blocks its volume."""
+    """A box ``origin`` (lower corner) + ``size`` (m) that blocks the cavity's volume: a
+    metal insert resting on the lower mold, ``origin[2] <= z_l(x, y)`` over its footprint
+    (it may reach into the lower mold) and its top ``origin[2] + size[2]`` below the upper
+    mold (:func:`check_charges`)."""
 
 
 _EDGE_TOLERANCE = 1e-12
@@ -480,7 +487,12 @@ def _check_bounding_box(mold: Mold, label: str, box: Charge | Insert, slack: flo
 
 
 def _check_in_mold(
-    mold: Mold, label: str, box: Charge | Insert, stroke: float, slack: float
+    mold: Mold,
+    label: str,
+    box: Charge | Insert,
+    stroke: float,
+    slack: float,
+    final_stroke: float | None = None,
 ) -> None:
     _check_bounding_box(mold, label, box, slack)
     footprint, bottom_name, thickness_name = _names(label, box)
@@ -510,6 +522,12 @@ def _check_in_mold(
             "a footprint that meets the mold outline",
             "m",
         )
+    if isinstance(box, Insert):
+        strokes = [(stroke, f"at stroke {stroke:g} m")]
+        if final_stroke is not None:
+            strokes.append((final_stroke, f"at the final gap (stroke {final_stroke:g} m)"))
+        _check_insert(mold, label, box, (points[0][inside], points[1][inside]), strokes, slack)
+        return
     lower, upper, gap = lower[inside], upper[inside], (upper - lower)[inside]
     bottom, top = box.origin[2], box.top_corner[2]
     if _draped(box):
@@ -549,6 +567,46 @@ def _check_in_mold(
             f"in [{low:.6g}, {high:.6g}] m{fits}",
             "m",
         )
+
+
+def _check_insert(
+    mold: Mold,
+    label: str,
+    insert: Insert,
+    points: tuple[np.ndarray, np.ndarray],
+    strokes: Sequence[tuple[float, str]],
+    slack: float,
+) -> None:
+    """An insert rests on the lower mold: its bottom at or below ``z_l`` at every sample
+    point (m) of its footprint inside the outline, and its top below ``z_u`` at each stroke
+    (m) of ``strokes`` (stroke, the text that names it in a message)."""
+    x, y = points
+    lower = mold.lower_at(x, y)
+    bottom, top = insert.origin[2], insert.top_corner[2]
+    deepest = int(np.argmin(lower))
+    if bottom > lower[deepest] + slack:
+        raise validate.error(
+            f"{label}.origin[2]",
+            bottom,
+            "the insert floats: its bottom lies above the lower mold "
+            f"(z = {lower[deepest]:.6g} m at (x, y) = ({x[deepest]:.6g}, {y[deepest]:.6g}) m); "
+            "an insert rests on the lower mold over its whole footprint",
+            f"<= {lower[deepest]:.6g} m",
+            "m",
+        )
+    for stroke, when in strokes:
+        upper = mold.upper_at(x, y, stroke)
+        lowest = int(np.argmin(upper))
+        if top >= upper[lowest] - slack:
+            raise validate.error(
+                f"{label}.size[2]",
+                insert.size[2],
+                f"the insert's top z = {top:.6g} m reaches the upper mold (z = "
+                f"{upper[lowest]:.6g} m at (x, y) = ({x[lowest]:.6g}, {y[lowest]:.6g}) m) "
+                f"{when}",
+                f"< {upper[lowest] - bottom:.6g} m",
+                "m",
+            )
 
 
 def _check_draped(label, stack, lower, upper, stroke, slack) -> None:
@@ -638,18 +696,28 @@ def check_inserts_disjoint(mold: Mold, inserts: Sequence[Insert]) -> None:
 
 
 def check_charges(
-    mold: Mold, stacks: Sequence[Charge], inserts: Sequence[Insert] = (), stroke: float = 0.0
+    mold: Mold,
+    stacks: Sequence[Charge],
+    inserts: Sequence[Insert] = (),
+    stroke: float = 0.0,
+    *,
+    final_stroke: float | None = None,
 ) -> None:
     """``ValueError`` naming the field, its value and the allowed range if a stack or insert
     lies outside the mold's bounding box, a plain stack or an insert lies outside the
-    outline, is thicker than the gap at ``stroke`` (m) or lies outside the cavity, a
-    ``fills_cavity`` stack holds no material, or two charges overlap (touching is fine; a
-    draped stack counts with the z range of its material over its footprint; a
-    :class:`PolygonStack` with its polygon, :func:`polygon_overlap_area`)."""
+    outline, a stack is thicker than the gap at ``stroke`` (m) or lies outside the cavity,
+    a ``fills_cavity`` stack holds no material, an insert floats (its bottom above the
+    lower mold somewhere in its footprint) or reaches the upper mold at ``stroke`` or at
+    ``final_stroke`` (m, the stroke of the final gap; None: not checked), or two charges
+    overlap (touching is fine; a draped stack counts with the z range of its material over
+    its footprint; a :class:`PolygonStack` with its polygon, :func:`polygon_overlap_area`).
+    Labels: ``stacks[i]``, ``inserts[i]``."""
     stroke = validate.non_negative("stroke", stroke, "m")
+    if final_stroke is not None:
+        final_stroke = validate.non_negative("final_stroke", final_stroke, "m")
     slack = _TOLERANCE * _largest_extent(mold)
     labelled = [(f"stacks[{i}]", stack) for i, stack in enumerate(stacks)]
     labelled += [(f"inserts[{i}]", insert) for i, insert in enumerate(inserts)]
     for label, box in labelled:
-        _check_in_mold(mold, label, box, stroke, slack)
+        _check_in_mold(mold, label, box, stroke, slack, final_stroke)
     _check_disjoint(labelled, slack, mold)

@@ -22,7 +22,11 @@ the rate into the cell next to it. For flat plates every column is the same, so 
 fractions are exact. Inserts (disjoint
 boxes) close their volume: per column the open length of ``[max(z_l, b), min(z_u, t)]``
 (insert from b to t, where the column lies in its closed footprint) is subtracted, and a
-face lying on an insert's surface is closed. All lengths in m, stroke in m.
+face lying on an insert's surface is closed. The column bounds the flow solver sees
+(:func:`column_bounds`) take inserts that rest on the lower mold
+(:func:`~smcsim.geometry.charges.check_charges`) as a raised lower surface,
+``z_l = max(z_l, t)`` in the footprint, with the same footprint test. All lengths in m,
+stroke in m.
 """
 
 from __future__ import annotations
@@ -187,15 +191,40 @@ _COLUMN_POSITIONS = {
 }
 
 
+def _on_inserts(lower, upper, x, y, inserts: Sequence[Insert]):
+    """The bounds ``(z_lower, z_upper)`` (m) of the columns at broadcast ``x``, ``y`` with
+    the lower bound raised onto the top of each insert whose closed footprint holds the
+    column, ``z_lower = max(z_lower, top)``, clipped to ``<= z_upper`` (a column closed by
+    an insert that reaches the upper mold has no gap)."""
+    for insert in inserts:
+        covered = _in_footprint(insert, x, y)
+        raised = np.minimum(np.maximum(lower, insert.top_corner[2]), upper)
+        lower = np.where(covered, raised, lower)
+    return lower, upper
+
+
 def column_bounds(
-    mold: Mold, grid: CartesianGrid, stroke: float = 0.0, where: str = "cells"
+    mold: Mold,
+    grid: CartesianGrid,
+    stroke: float = 0.0,
+    where: str = "cells",
+    inserts: Sequence[Insert] = (),
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(z_lower, z_upper)`` (m) of the cavity at the column centres (``"cells"``,
     (nx, ny)), the x face centres (``"x_faces"``, (nx + 1, ny)) or the y face centres
-    (``"y_faces"``, (nx, ny + 1)); ``z_upper >= z_lower``, equal outside the outline."""
+    (``"y_faces"``, (nx, ny + 1)); ``z_upper >= z_lower``, equal outside the outline.
+
+    ``inserts`` rest on the lower mold (as :func:`~smcsim.geometry.charges.check_charges`
+    requires; a floating one would hide the cavity below it): at the positions in an
+    insert's closed footprint (the test of the open fractions, so cell and face bounds
+    agree) ``z_lower = max(z_lower, insert top)``, at most ``z_upper``. The solver then
+    meets the insert's sides as steps of the lower surface between columns, fixed walls."""
     positions = _COLUMN_POSITIONS[validate.one_of("where", where, tuple(_COLUMN_POSITIONS))]
-    x, y = positions[0](grid, 0), positions[1](grid, 1)
-    return mold.cavity_bounds(x[:, None], y[None, :], validate.non_negative("stroke", stroke, "m"))
+    stroke = validate.non_negative("stroke", stroke, "m")
+    check_inserts_disjoint(mold, inserts)
+    x, y = positions[0](grid, 0)[:, None], positions[1](grid, 1)[None, :]
+    lower, upper = mold.cavity_bounds(x, y, stroke)
+    return _on_inserts(lower, upper, x, y, inserts)
 
 
 def stack_fractions(
@@ -204,21 +233,27 @@ def stack_fractions(
     stacks: Sequence[Charge],
     stroke: float = 0.0,
     samples: int = 4,
+    inserts: Sequence[Insert] = (),
 ) -> np.ndarray:
     """Volume fraction (len(stacks), nx, ny, nz) of every cell filled by each stack placed at
     ``stroke`` (m): per column the length of ``[max(z_l, z_0), min(z_u, z_0 + l_z)]`` in the
     cell, where the column lies in the stack's footprint (``z_0 = z_l + origin[2]`` for a
     draped stack, with ``z_l``, ``z_u`` of the cell's centre: the cavity the flow solver
-    sees, so a draped stack that spans the gap fills its open cells exactly). A
+    sees, :func:`column_bounds` with the resting ``inserts``, so a draped stack that spans
+    the gap fills its open cells exactly). A
     :class:`~smcsim.geometry.charges.PolygonStack` fills the columns in its polygon."""
     stroke, samples = (
         validate.non_negative("stroke", stroke, "m"),
         validate.integer_in_range("samples", samples, lower=1),
     )
+    check_inserts_disjoint(mold, inserts)
     z_edges = grid.face_coordinates(2)
     bottom, top = z_edges[:-1], z_edges[1:]
     filled = np.zeros((len(stacks), *grid.shape))
-    centres = _columns(mold, grid, stroke, grid.cell_centers(0)[:, None], grid.cell_centers(1))
+    x_centres, y_centres = grid.cell_centers(0)[:, None], grid.cell_centers(1)[None, :]
+    centres = _on_inserts(
+        *_columns(mold, grid, stroke, x_centres, y_centres), x_centres, y_centres, inserts
+    )
     for x in _sub_centres(grid, 0, samples):
         for y in _sub_centres(grid, 1, samples):
             sampled = _columns(mold, grid, stroke, x[:, None], y[None, :])

@@ -120,16 +120,24 @@ def build_flow_model(case: CavityFlowCase) -> FlowModel:
     """Validate the case against its geometry and build the solver and initial state.
 
     Raises ``ValueError`` (naming the field) for stacks outside the cavity, thicker than
-    the initial gap or overlapping, and for a grid with fewer than two cells across the
-    final gap."""
+    the initial gap or overlapping, for inserts (``[[insert]]``, ``inserts[i]`` in the
+    messages) that float above the lower mold, reach the upper mold at stroke 0 or at the
+    final gap, or overlap each other or a stack, and for a grid with fewer than two cells
+    across the final gap. The inserts raise the cavity's lower bound in their footprints
+    (:func:`~smcsim.geometry.fractions.column_bounds`); the solver meets their sides as
+    fixed stair-face walls of the lower mold."""
     stacks = [stack.build() for stack in case.charge]
+    inserts = [insert.build() for insert in case.insert]
     mold = case.mold.build()
     if case.mold.start_gap is None:  # flat molds give the start gap
         mold = _opened(mold, stacks)
-    check_charges(mold, stacks)
-    grid = CartesianGrid.covering(mold, case.grid.spacing)
     gaps = np.where(mold.inside, mold.upper - mold.lower, np.inf)
     initial_gap = float(np.min(gaps))
+    final_stroke = None
+    if case.run.final_gap is not None and case.run.final_gap < initial_gap:
+        final_stroke = initial_gap - case.run.final_gap
+    check_charges(mold, stacks, inserts, final_stroke=final_stroke)
+    grid = CartesianGrid.covering(mold, case.grid.spacing)
     if case.run.final_gap is not None:
         if case.run.final_gap >= initial_gap:
             raise ValueError(
@@ -137,7 +145,7 @@ def build_flow_model(case: CavityFlowCase) -> FlowModel:
                 f"{initial_gap!r} m"
             )
         grid.check_gap_resolution(case.run.final_gap)
-    fractions = stack_fractions(mold, grid, stacks)
+    fractions = stack_fractions(mold, grid, stacks, inserts=inserts)
     volume = fractions.sum(axis=0) * grid.cell_volume
     filled = fractions.sum(axis=0)
     temperatures = np.array([stack.temperature for stack in stacks])
@@ -153,7 +161,7 @@ def build_flow_model(case: CavityFlowCase) -> FlowModel:
         press.profile.time_to_close(initial_gap, case.run.final_gap)
 
     def bounds(stroke: float):
-        return column_bounds(mold, grid, stroke, where="cells")
+        return column_bounds(mold, grid, stroke, where="cells", inserts=inserts)
 
     thermal = thermal_from_material(case.material)
     solver = FlowSolver(

@@ -10,6 +10,7 @@ from typing import Annotated, Any, ClassVar, Literal
 from pydantic import Field, model_validator
 
 from smcsim.core import validate
+from smcsim.geometry.charges import Insert
 from smcsim.io.schema.base import CaseName, CaseWarning, PositiveFloat, Table, moved_keys
 from smcsim.io.schema.bundles import CoupledBundlesConfig
 from smcsim.io.schema.molds import FlatBoxShape, MoldConfig
@@ -31,6 +32,7 @@ __all__ = [
     "CavityOutputConfig",
     "CavityRunConfig",
     "GridConfig",
+    "InsertConfig",
 ]
 
 
@@ -38,6 +40,22 @@ class GridConfig(Table):
     """Cartesian grid spacing (dx, dy, dz) in m (rounded down to fit the mold)."""
 
     spacing: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (2.5e-3, 2.5e-3, 0.5e-3)
+
+
+class InsertConfig(Table):
+    """A metal insert resting on the lower mold (one ``[[insert]]`` table each): a box
+    with lower corner ``origin`` [x, y, z] and ``size`` [lx, ly, lz] in m. Its bottom lies
+    at or below the lower mold over its whole footprint (it may reach into the mold) and
+    its top below the upper mold at stroke 0 and at the final gap; it raises the cavity's
+    floor to its top, and the SMC flows around and over it (its sides are fixed walls).
+    Inserts may not overlap each other or a stack."""
+
+    origin: tuple[float, float, float]
+    size: tuple[PositiveFloat, PositiveFloat, PositiveFloat]
+
+    def build(self) -> Insert:
+        """The insert of the geometry layer."""
+        return Insert(origin=self.origin, size=self.size)
 
 
 class CavityRunConfig(Table):
@@ -69,14 +87,16 @@ SideFriction = Annotated[HydrodynamicFriction | FreeSlip | NoSlip, Field(discrim
 
 
 class CavityFlowCase(Table):
-    """A 3D creeping-flow case (``solver = "flow"``): mold, stacks, material, friction on
-    the mold faces and the side walls, press, grid, run, output and sensors; optional
-    ``[bundles]`` that the flow drives as it runs (:class:`CoupledBundlesConfig`)."""
+    """A 3D creeping-flow case (``solver = "flow"``): mold, stacks, inserts resting on
+    the lower mold (``[[insert]]``, none by default), material, friction on the mold faces
+    and the side walls, press, grid, run, output and sensors; optional ``[bundles]`` that
+    the flow drives as it runs (:class:`CoupledBundlesConfig`)."""
 
     name: CaseName = "flow"
     solver: Literal["flow"] = "flow"
     mold: MoldConfig = Field(default_factory=FlatBoxShape)
     charge: list[AnyCharge] = Field(default_factory=lambda: [ChargeConfig()], min_length=1)
+    insert: list[InsertConfig] = Field(default_factory=list)
     material: MaterialConfig = Field(default_factory=MaterialConfig)
     friction: FrictionConfig = Field(default_factory=FreeSlip)
     side_friction: SideFriction = Field(default_factory=FreeSlip)
