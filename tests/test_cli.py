@@ -56,7 +56,25 @@ def test_orientation_command_writes_results(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["runs"][0]["model"] == "folgar_tucker"
     assert summary["case"]["orientation"]["parameters"] == {"Ci": 0.01}
+    assert summary["case"]["flow"]["kind"] == "simple_shear"  # --flow shear: simple shear
     assert (out / "plots" / "orientation.png").stat().st_size > 10_000
+
+
+def test_orientation_flow_option_takes_both_names_of_simple_shear(tmp_path):
+    """--flow shear is the short name of the case files' simple_shear: the same run."""
+    histories = []
+    for flow in ("shear", "simple_shear"):
+        out = tmp_path / flow
+        result = runner.invoke(
+            app, ["orientation", "--flow", flow, "--strain", "5", "--outputs", "6", "--out",
+                  str(out)],
+        )  # fmt: skip
+        assert result.exit_code == 0, result.output
+        histories.append((out / "history.csv").read_text())
+    assert histories[0] == histories[1]
+    result = runner.invoke(app, ["orientation", "--flow", "sheer", "--out", str(tmp_path / "x")])
+    assert result.exit_code == 2
+    assert "flow.kind = 'sheer': Input should be 'simple_shear'" in " ".join(result.output.split())
 
 
 def test_compare_overlays_closures(tmp_path):
@@ -84,7 +102,9 @@ def test_compare_overlays_closures(tmp_path):
 
 
 def test_compare_models_pass_only_accepted_parameters(tmp_path):
-    case = load_case(None, {"orientation.parameters.Ci": 0.02, "run.strain": 2.0, "run.outputs": 3})
+    case = load_case(
+        None, {"orientation.parameters.Ci": 0.02, "run.strain": 2.0, "output.count": 3}
+    )
     result = run_orientation_case(case, ["jeffery", "rsc"])
     assert [run.parameters for run in result.runs] == [{"Ci": 0.02}, {}, {"Ci": 0.02, "kappa": 1.0}]
 
@@ -134,7 +154,7 @@ def test_bad_compare_item_is_reported(tmp_path):
 
 def test_unknown_key_names_key_and_allowed_keys(tmp_path):
     path = tmp_path / "bad.toml"
-    path.write_text('name = "x"\n[flow]\nkind = "shear"\nrat = 1.0\n')
+    path.write_text('name = "x"\n[flow]\nkind = "simple_shear"\nrat = 1.0\n')
     with pytest.raises(CaseError, match=r"flow.rat = 1.0: unknown key; allowed keys: kind, rate"):
         load_case(path)
 
@@ -142,7 +162,11 @@ def test_unknown_key_names_key_and_allowed_keys(tmp_path):
 @pytest.mark.parametrize(
     ("data", "message"),
     [
-        ({"flow": {"kind": "sheer"}}, "flow.kind = 'sheer': unknown flow 'sheer'; allowed: shear"),
+        (
+            {"flow": {"kind": "sheer"}},
+            "flow.kind = 'sheer': Input should be 'simple_shear', 'planar_elongation'",
+        ),
+        ({"flow": {"kind": "shear"}}, "flow.kind = 'shear': renamed: write 'simple_shear'"),
         (
             {"fibers": {"aspect_ratio": 0.5}},
             "fibers.aspect_ratio = 0.5: Input should be greater than 1",
@@ -151,7 +175,8 @@ def test_unknown_key_names_key_and_allowed_keys(tmp_path):
         ({"orientation": {"model": "jeffery", "parameters": {"Ci": 0.1}}}, "unexpected parameter"),
         ({"orientation": {"closure": "IBOF"}}, "unknown closure 'IBOF'; allowed: linear"),
         ({"fibers": {"initial_orientation": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}}, "trace"),
-        ({"run": {"outputs": 1}}, "run.outputs = 1: Input should be greater than or equal to 2"),
+        ({"output": {"count": 1}}, "output.count = 1: Input should be greater than or equal to 2"),
+        ({"run": {"outputs": 5}}, "run.outputs = 5: moved to output.count"),
         (
             {"solver": "fit"},
             "solver = 'fit': allowed: orientation, rheometer, flow, bundles, patch",
@@ -195,7 +220,7 @@ ORIENTATION_CASES = [n for n in builtin_case_names() if load_case(n).solver == "
 @pytest.mark.parametrize("name", ORIENTATION_CASES)
 def test_builtin_case_matches_reference(name):
     """Every built-in case at smoke size against fiberoripy's per-point tight solution."""
-    case = load_case(name, {"run.outputs": 11})
+    case = load_case(name, {"output.count": 11})
     result = run_orientation_case(case)
     function = {
         "folgar_tucker": reference.folgar_tucker_ode,
@@ -205,7 +230,7 @@ def test_builtin_case_matches_reference(name):
     from smcsim.orientation import closure as smcsim_closure
     from smcsim.orientation import make_flow
 
-    flow = make_flow(case.flow.kind, case.flow.rate, case.flow.elongation_rate)
+    flow = make_flow(case.flow.function_name, case.flow.rate, case.flow.elongation_rate)
     closure_function = (
         IBOF_closure
         if case.orientation.closure == "ibof"
@@ -223,7 +248,7 @@ def test_builtin_case_matches_reference(name):
 def test_shear_folgar_tucker_pinned_value():
     """Regression pin of the demo case (FT Ci = 0.01, IBOF, rp = 25 Cox, shear strain 50),
     cross-checked against fiberoripy in test_builtin_case_matches_reference."""
-    result = run_orientation_case(load_case("shear_folgar_tucker", {"run.outputs": 2}))
+    result = run_orientation_case(load_case("shear_folgar_tucker", {"output.count": 2}))
     assert abs(result.main.A[-1, 0, 0] - 0.7679) < 1e-4
 
 
@@ -264,7 +289,7 @@ def test_rheometer_command_writes_results(tmp_path):
     result = runner.invoke(
         app,
         ["rheometer", "press_rheometer_50", "--out", str(tmp_path), "--set", "run.end_time=0.3",
-         "--set", "run.cells=12"],
+         "--set", "grid.cells=12"],
     )  # fmt: skip
     assert result.exit_code == 0, result.output
     header, rows = read_history(tmp_path / "history.csv")
@@ -301,11 +326,28 @@ def test_rheometer_sweep_overlays_runs(tmp_path):
 @pytest.mark.parametrize(
     ("data", "message"),
     [
-        ({"charge": {"length": 0.9}}, "charge.length = 0.9 m is longer than mold.length = 0.8 m"),
+        (
+            {"charge": [{"origin": [0, 0, 0], "size": [0.9, 0.45, 0.005]}]},
+            "charge[0].size[0] = 0.9 m: the charge is longer than mold.length = 0.8 m "
+            "(expected <= 0.8 m)",
+        ),
+        (
+            {"charge": {"length": 0.3}},
+            "charge = {'length': 0.3}: moved to [[charge]] (an array of tables) with origin",
+        ),
         ({"mold": {"width": 0.0}}, "mold.width = 0.0: Input should be greater than 0"),
         ({"press": {"max_force": -1.0}}, "press.max_force = -1.0: Input should be greater than 0"),
         ({"friction": {"model": "coulomb"}}, "does not match any of the expected tags"),
-        ({"sensors": [0.9]}, "position 0.9 m is outside the mold"),
+        (
+            {"sensors": {"positions": [[0.9, 0.2]]}},
+            "sensors.positions[0] = (0.9, 0.2) m: outside the mold (expected x in [0, 0.8]",
+        ),
+        (
+            {"sensors": {"positions": [[0.4, 0.5]]}},
+            "sensors.positions[0] = (0.4, 0.5) m: outside the mold (expected x in [0, 0.8], "
+            "y in [0, 0.45])",
+        ),
+        ({"sensors": [0.3]}, "sensors = [0.3]: moved to [sensors] positions = [[x, y], ...]"),
         ({"fibers": {"suspension": "pipes", "volume_fraction": 0.9}}, "outside the model's range"),
         ({"run": {"end_time": None}}, "give end_time or final_gap"),
     ],
@@ -332,15 +374,15 @@ def test_press_rheometer_cases_run_at_smoke_size(name):
     """Every built-in press rheometer case runs 0.5 s at 10 cells; mass and front sane."""
     from smcsim.simulation import run_rheometer_case
 
-    case = load_case(name, {"run.end_time": 0.5, "run.cells": 10, "run.time_step": 0.02})
+    case = load_case(name, {"run.end_time": 0.5, "grid.cells": 10, "run.time_step": 0.02})
     run = run_rheometer_case([(name, case)])[0]
     assert run.error is None
     summary = run.history.summary
-    expected_mass = (
-        case.material.density * case.mold.width * case.charge.length * case.charge.thickness
-    )
+    length, width, thickness = case.stack.size
+    assert width == case.mold.width
+    expected_mass = case.material.density * length * width * thickness
     assert summary["mass_kg"] == pytest.approx(expected_mass, rel=1e-12)
-    assert case.charge.length < summary["final_front_m"] <= case.mold.length
+    assert length < summary["final_front_m"] <= case.mold.length
     assert summary["maximum_force_N"] > 1e5
 
 

@@ -184,7 +184,7 @@ def test_run_sweeps_any_solver_into_numbered_folders(tmp_path):
     each run's folder and label; a patch case's own [sweep] combines with --set (three
     fracture energies at 20 steps), and a single value is an override (no folders)."""
     out = tmp_path / "orientation"
-    result = invoke("run", "shear_folgar_tucker", "--out", out, "--set", "run.outputs=5",
+    result = invoke("run", "shear_folgar_tucker", "--out", out, "--set", "output.count=5",
                     "--set", "orientation.parameters.Ci=0.001,0.01")  # fmt: skip
     assert result.exit_code == 0, result.output
     runs = json.loads((out / "summary.json").read_text())["runs"]
@@ -202,7 +202,7 @@ def test_run_sweeps_any_solver_into_numbered_folders(tmp_path):
     assert len(history(out / "run_3" / "history.csv")[1]) == 21
     assert (out / "plots" / "sweep.png").stat().st_size > 0
     out = tmp_path / "single"
-    result = invoke("run", "jeffery_orbit", "--out", out, "--set", "run.outputs=3")
+    result = invoke("run", "jeffery_orbit", "--out", out, "--set", "output.count=3")
     assert result.exit_code == 0, result.output
     assert len(history(out / "history.csv")[1]) == 3 and not list(out.glob("run_*"))
 
@@ -233,6 +233,84 @@ def test_patch_run_restarts_from_its_checkpoints(tmp_path):
     result = invoke("run", "patch_single_element", "--out", out, "--restart")
     assert result.exit_code == 0, result.output
     assert (out / "run_1" / "history.csv").read_text() == before
+
+
+BUNDLE_COLUMNS = ("bundle_dt_s", "bundle_steps", "contact_pairs", "A_xx", "A_yy", "drag_x_N",
+                  "uncovered_nodes")  # fmt: skip
+"""Columns of the bundles in the history of a coupled run (after the flow's)."""
+
+
+def test_run_of_a_flow_case_with_bundles_runs_them_with_the_flow(tmp_path):
+    """`smcsim run linear_compression_bundles` (a flow case with a [bundles] table) runs
+    the coupled run: fields.pvd and bundles.pvd, one history.csv of the flow's columns and
+    the bundles', the bundles' numbers under "bundles" in summary.json and the bundle count
+    in the table; the plug flow turns the planar isotropic bundles towards x. Stopped after
+    15 steps (checkpoint at step 10) and continued with --restart, the run ends with the
+    uninterrupted run's history (rtol 1e-6, the flow solver's tolerance; the total drag
+    on the free bundles cancels to round-off, a few 1e-9 N, compared with atol 1e-8 N),
+    but for the solver's iteration counts (the first step after the restart solves from
+    another Krylov start)."""
+    out = tmp_path / "reference"
+    result = invoke("run", "linear_compression_bundles", "--out", out)
+    assert result.exit_code == 0, result.output
+    assert (out / "fields.pvd").is_file() and (out / "bundles.pvd").is_file()
+    header, rows = history(out / "history.csv")
+    assert header[:2] == ["time_s", "gap_m"] and "picard_converged" in header
+    assert set(BUNDLE_COLUMNS) <= set(header) and "dt_s" not in header
+    summary = json.loads((out / "summary.json").read_text())
+    count = summary["bundles"]["bundle_count"]
+    assert count > 10 and summary["steps"] == len(rows) - 1 and summary["error"] is None
+    assert re.search(rf"│ linear_compression_bundles │ .* │ +{count} │", result.output), (
+        result.output
+    )
+    assert "bundles" in result.output.split("┃ run")[1].splitlines()[0]
+    A_xx = rows[:, header.index("A_xx")]
+    assert A_xx[-1] > A_xx[0] + 0.05
+    assert rows[-1, header.index("gap_m")] == pytest.approx(0.0035, rel=1e-9)
+
+    restarted = tmp_path / "restarted"
+    every_10 = ("--set", "output.checkpoint_interval=10")
+    stopped = invoke("run", "linear_compression_bundles", "--out", restarted, *every_10,
+                     "--set", "run.max_steps=15")  # fmt: skip
+    assert stopped.exit_code == 0, stopped.output
+    assert len(history(restarted / "history.csv")[1]) == 16
+    assert (restarted / "checkpoints" / "checkpoint_000010.h5").is_file()
+    result = invoke("run", "linear_compression_bundles", "--out", restarted, *every_10,
+                    "--restart")  # fmt: skip
+    assert result.exit_code == 0, result.output
+    resumed_header, resumed = history(restarted / "history.csv")
+    assert resumed_header == header and resumed.shape == rows.shape
+    for index, name in enumerate(header):
+        if name in ("picard_iterations", "krylov_iterations"):  # solver work, not state
+            continue
+        atol = 1e-8 if name.startswith("drag_") else 0.0
+        np.testing.assert_allclose(resumed[:, index], rows[:, index], rtol=1e-6, atol=atol,
+                                   err_msg=name)  # fmt: skip
+    assert (restarted / "bundles.pvd").read_text().count("<DataSet") == (
+        out / "bundles.pvd"
+    ).read_text().count("<DataSet")
+
+
+def test_sweep_of_a_flow_case_with_bundles_runs_each_coupled(tmp_path):
+    """`--set run.final_gap=...` sweeps a coupled case like any flow case: run_1, run_2,
+    each with bundles.pvd and the bundles' columns, and summary.json with each run's
+    bundles; the table has the bundle count of each run."""
+    out = tmp_path / "sweep"
+    result = invoke("run", "linear_compression_bundles", "--out", out,
+                    "--set", "run.final_gap=0.0045,0.004")  # fmt: skip
+    assert result.exit_code == 0, result.output
+    runs = json.loads((out / "summary.json").read_text())["runs"]
+    assert [(r["folder"], r["final_gap_m"]) for r in runs] == [
+        ("run_1", pytest.approx(0.0045)), ("run_2", pytest.approx(0.004))
+    ]  # fmt: skip
+    for run in runs:
+        folder = out / run["folder"]
+        assert (folder / "bundles.pvd").is_file()
+        header, rows = history(folder / "history.csv")
+        assert set(BUNDLE_COLUMNS) <= set(header) and len(rows) == run["steps"] + 1
+        count = run["bundles"]["bundle_count"]
+        label = re.escape(run["label"])
+        assert re.search(rf"│ {label} +│ .* │ +{count} │", result.output), result.output
 
 
 def test_restart_of_a_solver_without_checkpoints_is_refused(tmp_path):
@@ -328,8 +406,12 @@ def test_ctrl_c_names_the_folder_and_the_restart_that_continues(tmp_path, monkey
     completes it: every row's time, step count and orientation and the whole last row
     are those of an uninterrupted run."""
     path = new_case(tmp_path, "bundles")
-    path.write_text(path.read_text().replace("checkpoint_interval = 200", "checkpoint_interval = 2")
-                    .replace("output_interval = 0.05", "output_interval = 0.01"))  # fmt: skip
+    text = path.read_text()
+    edited = text.replace("checkpoint_interval = 200", "checkpoint_interval = 2").replace(
+        "\ninterval = 0.05", "\ninterval = 0.01"
+    )
+    assert "\ninterval = 0.01 " in edited and "\ncheckpoint_interval = 2 " in edited
+    path.write_text(edited)
     reference = invoke("run", path, "--out", tmp_path / "reference")
     assert reference.exit_code == 0, reference.output
     out = tmp_path / "out"
@@ -372,22 +454,27 @@ def test_ctrl_c_in_a_rheometer_run_keeps_its_history(tmp_path, monkeypatch):
 def test_errors_are_one_line_with_exit_code_2(tmp_path):
     assert_one_line_error(invoke("run", "no_such_case"), "'no_such_case' is neither")
     assert_one_line_error(
-        invoke("run", "linear_compression", "--set", "run.cells"), "--set = 'run.cells': not KEY="
+        invoke("run", "linear_compression", "--set", "grid.cells"), "--set = 'grid.cells': not KEY="
     )
     assert_one_line_error(
-        invoke("run", "linear_compression", "--out", tmp_path, "--set", "run.cells=1,12"),
-        "run.cells = 1.0: Input should be greater than or equal to 2",
+        invoke("run", "linear_compression", "--out", tmp_path, "--set", "grid.cells=1,12"),
+        "grid.cells = 1.0: Input should be greater than or equal to 2",
     )
     assert not list(tmp_path.iterdir())  # every sweep run is validated before the first runs
+    assert_one_line_error(  # a key of the old case language names its new place
+        invoke("run", "linear_compression", "--out", tmp_path, "--set", "run.cells=12"),
+        "invalid case built-in case 'linear_compression': run.cells = 12.0: moved to grid.cells",
+    )
+    assert not list(tmp_path.iterdir())
     assert_one_line_error(
         invoke("bundles", "linear_compression"),
         "'linear_compression' is a 'rheometer' case; smcsim bundles needs a bundles case",
     )
     path = tmp_path / "two.toml"
-    path.write_text('solver = "rheometer"\n[mold]\nwidth = 0.0\n[run]\ncells = 1\n')
+    path.write_text('solver = "rheometer"\n[mold]\nwidth = 0.0\n[grid]\ncells = 1\n')
     assert_one_line_error(
         invoke("run", path),
-        f"invalid case {path}: mold.width = 0.0: Input should be greater than 0; run.cells = 1: "
+        f"invalid case {path}: mold.width = 0.0: Input should be greater than 0; grid.cells = 1: "
         "Input should be greater than or equal to 2",
     )
     path.write_text('solver = "bundles"\n')  # square brackets are text, not markup

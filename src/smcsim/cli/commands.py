@@ -33,6 +33,10 @@ from smcsim.orientation import CLOSURES, MODELS
 from smcsim.rheology.suspension import trouton_ratio_aligned
 from smcsim.simulation import run_orientation_case, write_orientation_results
 
+FLOW_ALIASES = {"shear": "simple_shear"}
+"""Short names that ``smcsim orientation --flow`` takes besides the case files' names of
+the flows (``flow.kind``)."""
+
 
 def _print_result(result, out: Path) -> None:
     spec = _SOLVERS["orientation"]
@@ -75,7 +79,10 @@ def orientation(
     ] = None,
     flow: Annotated[
         str | None,
-        typer.Option(help="shear | planar_elongation | uniaxial_elongation | shear_elongation"),
+        typer.Option(
+            help="simple_shear (or shear) | planar_elongation | uniaxial_elongation | "
+            "shear_elongation"
+        ),
     ] = None,
     rate: Annotated[float | None, typer.Option(help="Shear or elongation rate [1/s].")] = None,
     elongation_rate: Annotated[
@@ -106,7 +113,7 @@ def orientation(
     overrides: dict[str, Any] = {
         key: value
         for key, value in {
-            "flow.kind": flow,
+            "flow.kind": FLOW_ALIASES.get(flow, flow) if flow is not None else None,
             "flow.rate": rate,
             "flow.elongation_rate": elongation_rate,
             "orientation.model": model,

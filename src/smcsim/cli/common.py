@@ -86,6 +86,9 @@ SetOption = Annotated[
 ]
 RestartOption = Annotated[
     bool,
-    typer.Option("--restart", help="Continue from the newest checkpoint in OUT (flow, bundles)."),
+    typer.Option(
+        "--restart",
+        help="Continue from the newest checkpoint in OUT (rheometer, flow, bundles, patch).",
+    ),
 ]
 CaseArgument = Annotated[str, typer.Argument(help="Case file (TOML) or built-in case name.")]

@@ -111,7 +111,7 @@ def _execute(
                 "(history.csv, picard_converged = 0): the viscosity or the friction slip did "
                 "not settle"
             )
-    console.print(f"results written to [bold]{escape(str(out))}[/] ({spec.files})")
+    console.print(f"results written to [bold]{escape(str(out))}[/] ({escape(spec.files)})")
     failed = [o for o in outcomes if o.error]
     if failed:
         _fail("; ".join(f"{o.label}: {o.error} (history so far written)" for o in failed))
@@ -125,7 +125,9 @@ def run(
 ) -> None:
     """Run any case with the solver it names (orientation, rheometer, flow, bundles, patch).
 
-    Writes history.csv, summary.json, plots/ and, for field solvers, ParaView files."""
+    Writes history.csv, summary.json, plots/ and, for field solvers, ParaView files.
+
+    A flow case with a bundles table runs its bundles in the 3D flow (bundles.pvd)."""
     _execute(case, out, sets=set_, restart=restart)
 
 
@@ -138,6 +140,10 @@ def check(case: CaseArgument) -> None:
     try:
         if loaded.solver == "rheometer":
             build_rheometer_setup(loaded)
+        elif loaded.solver == "flow" and loaded.bundles is not None:
+            from smcsim.simulation.coupled import build_flow_bundles_model
+
+            build_flow_bundles_model(loaded, loaded.bundles.bundle_case(loaded.name))
         elif loaded.solver == "flow":
             from smcsim.simulation.flow import build_flow_model
 
@@ -190,14 +196,19 @@ def _first_sentence(text: str, width: int = 76) -> str:
 
 def cases() -> None:
     """List the built-in cases: name, solver and what each one is."""
+    names = builtin_case_names()
+    name_width = max(map(len, names))
+    # the names whole; the description cut to what is left of the console's width (at most
+    # 76 characters) by the borders (4), the cells' padding (2 each) and the solver column
+    width = min(76, max(20, console.width - name_width - max(map(len, SOLVERS)) - 10))
     table = Table(title="built-in cases (smcsim run NAME; smcsim check NAME shows one)")
-    table.add_column("name", no_wrap=True)
+    table.add_column("name", no_wrap=True, min_width=name_width)
     table.add_column("solver", no_wrap=True)
     table.add_column("description", no_wrap=True, overflow="ellipsis")
     folder = resources.files(BUILTIN_CASES)
-    for name in builtin_case_names():
+    for name in names:
         text = folder.joinpath(f"{name}.toml").read_text("utf-8")
-        table.add_row(name, load_case(name).solver, _first_sentence(_description(text)))
+        table.add_row(name, load_case(name).solver, _first_sentence(_description(text), width))
     console.print(table)
 
 

@@ -47,7 +47,11 @@ def _run_rheometer(label, case, folder, restart, base, report: Report) -> _Outco
 
 
 def _run_flow(label, case, folder, restart, base, report: Report) -> _Outcome:
-    from smcsim.simulation.flow import FlowRunError, run_flow_case
+    """A flow case; one with a ``[bundles]`` table runs the coupled run of
+    :func:`smcsim.simulation.coupled.run_flow_with_bundles` (the bundles' numbers under
+    ``bundles`` in the summary), one without :func:`smcsim.simulation.flow.run_flow_case`."""
+    from smcsim.simulation.flow import run_flow_case
+    from smcsim.simulation.loop import SimulationError
 
     total, final_gap = case.run.end_time, case.run.final_gap
     first_gap: list[float] = []
@@ -60,13 +64,22 @@ def _run_flow(label, case, folder, restart, base, report: Report) -> _Outcome:
             parts.append(values["time"] / total)
         if final_gap is not None and first_gap[0] > final_gap:
             parts.append((first_gap[0] - values["gap"]) / (first_gap[0] - final_gap))
-        report(values["time"], max(parts or [0.0]),
-               f"gap {values['gap'] * 1e3:.3f} mm  F {values['force'] * 1e-3:.1f} kN  "
-               f"fill {values['fill']:.0%}")  # fmt: skip
+        text = (f"gap {values['gap'] * 1e3:.3f} mm  F {values['force'] * 1e-3:.1f} kN  "
+                f"fill {values['fill']:.0%}")  # fmt: skip
+        if "contact_pairs" in values:
+            text += f"  {values['contact_pairs']} contact pairs"
+        report(values["time"], max(parts or [0.0]), text)
 
     try:
-        result = run_flow_case(case, folder, restart=restart, progress=progress)
-    except FlowRunError as error:
+        if case.bundles is None:
+            result = run_flow_case(case, folder, restart=restart, progress=progress)
+        else:
+            from smcsim.simulation.coupled import run_flow_with_bundles
+
+            result = run_flow_with_bundles(case, None, folder, restart=restart, progress=progress)
+    except SimulationError as error:
+        if error.result is None:  # the run did not start: nothing written
+            raise
         summary = json.loads((folder / "summary.json").read_text("utf-8"))
         return _Outcome(label, folder, summary, str(error), None)
     return _Outcome(label, folder, result.summary, None, result)
@@ -116,11 +129,22 @@ def _rheometer_row(o: _Outcome) -> list[str]:
 
 def _flow_row(o: _Outcome) -> list[str]:
     s = o.summary
-    return [
+    cells = [
         str(s["steps"]), _number(s["max_force_N"], 1e-3), _number(s["switch_time_s"], 1, ".2f"),
         _number(s["fill_time_s"], 1, ".2f"), _number(s["final_gap_m"], 1e3),
         f"{s['smc_volume_change']:.1e}", f"{s['wall_time_s']:.1f}",
     ]  # fmt: skip
+    if "bundles" in s:  # a coupled run: the bundle count (more would not fit 120 characters)
+        cells.append(str(s["bundles"]["bundle_count"]))
+    return cells
+
+
+def _flow_columns(outcomes: list[_Outcome]) -> tuple[str, ...]:
+    """The bundles' column of :func:`_flow_row` where a run is coupled."""
+    return FLOW_BUNDLE_COLUMNS if any("bundles" in o.summary for o in outcomes) else ()
+
+
+FLOW_BUNDLE_COLUMNS = ("bundles",)
 
 
 def _bundles_row(o: _Outcome) -> list[str]:
@@ -173,6 +197,8 @@ class _Solver:
     row: Callable[[_Outcome], list[str]]
     files: str
     overlay: Callable[[list[_Outcome], Path], None] | None = None
+    more_columns: Callable[[list[_Outcome]], tuple[str, ...]] | None = None
+    """Columns after ``columns`` that depend on the runs (their cells end ``row``'s)."""
 
 
 _SOLVERS: dict[str, _Solver] = {
@@ -190,7 +216,8 @@ _SOLVERS: dict[str, _Solver] = {
     "flow": _Solver(
         "3D flow", _run_flow, True, lambda case: 1.0,
         ("steps", "max force (kN)", "switch (s)", "fill (s)", "final gap (mm)", "volume change",
-         "wall (s)"), _flow_row, "open fields.pvd in ParaView",
+         "wall (s)"), _flow_row, "open fields.pvd (and bundles.pvd of a coupled run) in ParaView",
+        more_columns=_flow_columns,
     ),
     "bundles": _Solver(
         "bundles", _run_bundles, True, lambda case: case.run.end_time,
@@ -208,8 +235,10 @@ _SOLVERS: dict[str, _Solver] = {
 def _summary_table(spec: _Solver, name: str, outcomes: list[_Outcome]) -> Table:
     table = Table(title=f"{spec.title}: {escape(name)}")
     table.add_column("run", no_wrap=True)
-    for column in spec.columns:
+    columns = spec.columns + (spec.more_columns(outcomes) if spec.more_columns else ())
+    for column in columns:
         table.add_column(column, justify="right")
     for outcome in outcomes:
-        table.add_row(escape(outcome.label), *spec.row(outcome))
+        cells = spec.row(outcome)
+        table.add_row(escape(outcome.label), *cells, *["-"] * (len(columns) - len(cells)))
     return table
