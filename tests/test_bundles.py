@@ -443,7 +443,7 @@ def test_grid_sequence_interpolates_in_time_and_reports_uncovered_points():
         (
             {"viscosity": viscosity},
             r"^GridVelocitySequence\.viscosity\[1, 2, 3, 1\] = -1\.0 Pa s: negative "
-            r"\(expected > 0 Pa s\)$",
+            r"\(expected in \(0, inf\] Pa s\)$",
         ),
     ]:
         with pytest.raises(ValueError, match=message):

@@ -257,8 +257,13 @@ class GridVelocitySequence(Flow):
             "GridVelocitySequence.active", np.asarray(self.active, dtype=bool), velocity.shape[:4]
         )
         viscosity = np.broadcast_to(np.asarray(self.viscosity, dtype=float), active.shape)
-        validate.positive(
-            "GridVelocitySequence.viscosity", np.where(active, viscosity, 1.0), "Pa s"
+        validate.in_range(
+            "GridVelocitySequence.viscosity",
+            np.where(active, viscosity, 1.0),
+            lower=0.0,
+            upper=np.inf,
+            lower_closed=False,
+            unit="Pa s",
         )
         for name in ("lower", "upper"):
             value = getattr(self, name)

@@ -170,7 +170,9 @@ class RheometerSetup:
                 f"(0, initial_gap = {self.initial_gap!r}) m"
             )
         if self.end_time is not None:
-            validate.positive("end_time", self.end_time, "s")
+            validate.in_range(
+                "end_time", self.end_time, lower=0.0, lower_closed=False, upper=np.inf, unit="s"
+            )
         for position in self.sensors:
             if not 0.0 <= position <= self.mold_length:
                 raise ValueError(
