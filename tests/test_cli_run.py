@@ -313,13 +313,23 @@ def test_sweep_of_a_flow_case_with_bundles_runs_each_coupled(tmp_path):
         assert re.search(rf"│ {label} +│ .* │ +{count} │", result.output), result.output
 
 
-def test_restart_of_a_solver_without_checkpoints_is_refused(tmp_path):
-    result = invoke("run", "shear_folgar_tucker", "--out", tmp_path / "r", "--restart")
-    assert_one_line_error(
-        result, "--restart: an orientation run writes no checkpoints (expected a rheometer, "
-        "flow, bundles or patch case"
-    )  # fmt: skip
-    assert not (tmp_path / "r").exists()
+def test_orientation_run_restarts_from_its_checkpoint(tmp_path):
+    """An orientation run (in the loop since its checkpoints exist) restarted with
+    --restart from its newest checkpoint ends with the uninterrupted history; without a
+    checkpoint --restart is refused with one line."""
+    refused = invoke("run", "shear_folgar_tucker", "--out", tmp_path / "none", "--restart")
+    assert refused.exit_code == 2 and "--restart: no checkpoint" in refused.output
+    args = ("--set", "output.count=61", "--set", "output.checkpoint_interval=20",
+            "--set", "run.strain=10")  # fmt: skip
+    full = invoke("run", "shear_folgar_tucker", "--out", tmp_path / "full", *args)
+    assert full.exit_code == 0, full.output
+    out = tmp_path / "r"
+    assert invoke("run", "shear_folgar_tucker", "--out", out, *args).exit_code == 0
+    (out / "history.csv").unlink()
+    (out / "checkpoints" / "checkpoint_000060.h5").unlink(missing_ok=True)
+    again = invoke("run", "shear_folgar_tucker", "--out", out, "--restart", *args)
+    assert again.exit_code == 0, again.output
+    assert (out / "history.csv").read_text() == (tmp_path / "full" / "history.csv").read_text()
 
 
 def test_rheometer_run_restarts_from_its_checkpoint(tmp_path):

@@ -14,7 +14,8 @@ from rich.markup import escape
 from rich.table import Table
 
 from smcsim.io.plots import plot_patch_curves, plot_rheometer_sweep
-from smcsim.simulation import run_orientation_case, run_rheometer_case, write_orientation_results
+from smcsim.simulation import run_orientation_case, run_rheometer_case
+from smcsim.simulation.orientation import OrientationRunModel
 
 
 @dataclass(frozen=True)
@@ -33,8 +34,15 @@ Report = Callable[[float, float, str], None]  # (time s, completed, progress tex
 
 
 def _run_orientation(label, case, folder, restart, base, report: Report) -> _Outcome:
-    result = run_orientation_case(case)
-    return _Outcome(label, folder, write_orientation_results(result, folder), None, result)
+    """An orientation case in the simulation loop (checkpoints, ``--restart``)."""
+    result = run_orientation_case(
+        case, out=folder, restart=restart,
+        progress=lambda values: report(
+            values["time"], values["time"], f"strain {values['strain']:.4g}"
+        ),
+    )  # fmt: skip
+    summary = json.loads((Path(folder) / "summary.json").read_text())
+    return _Outcome(label, folder, summary, None, result)
 
 
 def _run_rheometer(label, case, folder, restart, base, report: Report) -> _Outcome:
@@ -203,7 +211,8 @@ class _Solver:
 
 _SOLVERS: dict[str, _Solver] = {
     "orientation": _Solver(
-        "orientation", _run_orientation, False, lambda case: None,
+        "orientation", _run_orientation, True,
+        lambda case: float(OrientationRunModel(case).times[-1]),
         ("A11", "A22", "A33", "A12", "A13", "A23", "steps", "wall time (s)"),
         lambda o: _orientation_cells(o.result.main),
         "history.csv, summary.json, plots/",

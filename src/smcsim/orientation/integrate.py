@@ -8,6 +8,7 @@ batch, chosen by the worst point's error estimate. The state is the symmetric
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -44,6 +45,13 @@ class IntegrationStats:
     accepted_steps: int = 0
     rejected_steps: int = 0
     rate_evaluations: int = 0
+    next_step: float = math.nan
+    """The step size (s) the integrator would try next: pass it as ``first_step`` (and
+    :attr:`next_rate` as ``first_rate``) to a call that continues from the last output,
+    and the continued integration takes the same steps as one call over both time spans."""
+    next_rate: np.ndarray | None = None
+    """The rate ``dA/dt`` at the last output, ``(N, 6)`` in :func:`smcsim.tensors.to_sym6`
+    order (the first stage of the next step)."""
 
 
 def _velocity_gradient_function(
@@ -75,6 +83,8 @@ def evolve(
     max_steps: int = 1_000_000,
     threads: int | None = None,
     stats: IntegrationStats | None = None,
+    first_step: float | None = None,
+    first_rate: np.ndarray | None = None,
     **params: float,
 ) -> np.ndarray:
     """Integrate ``dA/dt = rate(model, A, L(t))`` for a batch of initial states.
@@ -91,7 +101,10 @@ def evolve(
     max_steps : the integration stops with ``RuntimeError`` past this many steps.
     threads : numba threads for the kernels; ``None`` picks one thread per
         :data:`smcsim._parallel.POINTS_PER_THREAD` points (see there why).
-    stats : an :class:`IntegrationStats` to fill with step counts.
+    stats : an :class:`IntegrationStats` to fill with step counts and the next step size.
+    first_step : the first step size tried (s); None: estimated (Hairer, Norsett & Wanner).
+    first_rate : the rate at ``t[0]`` as ``stats.next_rate`` gives it, ``(N, 6)``; None:
+        evaluated (a continued integration then costs one rate evaluation more).
 
     Returns
     -------
@@ -123,7 +136,17 @@ def evolve(
         return to_sym6(spec.evaluate(A, A4, velocity_gradient(time), xi, **values))
 
     with batch_threads(n_points, threads):
-        out = _dormand_prince(f, to_sym6(A0.reshape(-1, 3, 3)), t, rtol, atol, max_steps, counts)
+        out = _dormand_prince(
+            f,
+            to_sym6(A0.reshape(-1, 3, 3)),
+            t,
+            rtol,
+            atol,
+            max_steps,
+            counts,
+            first_step,
+            first_rate,
+        )
     return from_sym6(out).reshape(t.size, *batch, 3, 3)
 
 
@@ -136,18 +159,27 @@ def _combine(weights: np.ndarray, stages: np.ndarray, count: int) -> np.ndarray:
     return total
 
 
-def _dormand_prince(f, y, t, rtol, atol, max_steps, counts) -> np.ndarray:
+def _dormand_prince(
+    f, y, t, rtol, atol, max_steps, counts, first_step=None, first_rate=None
+) -> np.ndarray:
     """Adaptive DP5(4) with one step size for the batch ``y (N, 6)``; returns (len(t), N, 6).
 
     A step is accepted when the largest per-point RMS norm of ``error / (atol + rtol |y|)``
     is at most 1; the step size follows ``0.9 norm^(-1/5)`` within [0.2, 5]. Steps are cut
-    to land on the output times without shrinking the step size carried on.
+    to land on the output times without shrinking the step size carried on; the step size
+    carried on at the end is ``counts.next_step``.
     """
     out = np.empty((t.size, *y.shape))
     out[0] = y
     time = t[0]
-    k_first = f(time, y)
-    h = _initial_step(f, time, y, k_first, rtol, atol, t[-1] - t[0])
+    if first_rate is None:
+        k_first = f(time, y)
+    else:
+        k_first = validate.array_shape("first_rate", first_rate, y.shape).astype(float)
+    if first_step is None:
+        h = _initial_step(f, time, y, k_first, rtol, atol, t[-1] - t[0])
+    else:
+        h = validate.positive("first_step", first_step, "s")
     stages = np.empty((7, *y.shape))
     steps = 0
     for index in range(1, t.size):
@@ -180,6 +212,7 @@ def _dormand_prince(f, y, t, rtol, atol, max_steps, counts) -> np.ndarray:
                 counts.rejected_steps += 1
                 h = step * factor
         out[index] = y
+    counts.next_step, counts.next_rate = float(h), k_first.copy()
     return out
 
 

@@ -83,9 +83,12 @@ class RunConfig(Table):
 
 
 class OrientationOutputConfig(Table):
-    """``count``: the number of output times, equally spaced in strain, including 0."""
+    """``count``: the number of output times, equally spaced in strain, including 0;
+    ``checkpoint_interval``: outputs between two HDF5 checkpoints of a run with a results
+    folder."""
 
     count: Annotated[int, Field(ge=2, le=100_000)] = 201
+    checkpoint_interval: Annotated[int, Field(ge=1)] = 50
 
 
 class OrientationCase(Table):
