@@ -27,9 +27,8 @@ def test_single_element_case_overlays_three_fracture_energies(tmp_path):
     assert result.exit_code == 0, result.output
     assert (tmp_path / "plots" / "sweep.png").stat().st_size > 0
     runs = json.loads((tmp_path / "summary.json").read_text())["runs"]
-    assert [r["label"] for r in runs] == [
-        "fracture_energy=12500", "fracture_energy=25000", "fracture_energy=50000",
-    ]  # fmt: skip
+    key = "material.matrix.fracture_energy"  # a sweep labels its runs as smcsim run does
+    assert [r["label"] for r in runs] == [f"{key}=12500", f"{key}=25000", f"{key}=50000"]
     for run in runs:
         assert run["max_nominal_stress_Pa"] == pytest.approx(524.3e6, rel=1e-3)
         assert run["displacement_at_max_force_m"] == pytest.approx(0.0488e-3, rel=0.01)
