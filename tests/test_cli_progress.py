@@ -88,11 +88,15 @@ def test_the_module_attribute_is_the_default_interval(tmp_path, monkeypatch):
     assert len(progress_lines(result.output)) == 11
 
 
-def test_a_run_without_reports_logs_its_end(tmp_path, monkeypatch):
-    """An orientation run reports no progress: one line when it is done."""
+def test_an_orientation_run_logs_its_strain(tmp_path, monkeypatch):
+    """An orientation run (in the loop) logs a line per output with its strain, the last
+    at 100 %."""
     monkeypatch.setenv("SMCSIM_PROGRESS_INTERVAL", "0")
     result = run("jeffery_orbit", "--out", tmp_path, "--set", "output.count=3")
-    assert re.fullmatch(rf"jeffery_orbit: done, elapsed {CLOCK}", result.output.splitlines()[0])
+    lines = result.output.splitlines()[:3]
+    assert re.fullmatch(rf"jeffery_orbit: 50% t = 70 s, strain 70, elapsed {CLOCK}, eta .*",
+                        lines[1])  # fmt: skip
+    assert lines[2].startswith("jeffery_orbit: 100% t = 140 s, strain 140, elapsed")
 
 
 @pytest.mark.parametrize(
