@@ -3,8 +3,7 @@
 Every batched kernel call is a parallel region. On a loaded machine a region waits for
 its slowest thread, so a small batch runs much faster, and far more predictably, on
 fewer threads: a batch gets one thread per :data:`POINTS_PER_THREAD` points, at most
-numba's current thread count (measured: 1000-point orientation batches, 0.09 s on one
-thread against 0.14 s on two with a busy core, up to 8 s beside another numba program).
+numba's current thread count (timings: docs/benchmarks.md, thread policy).
 """
 
 from __future__ import annotations

@@ -45,10 +45,10 @@ after the switch to the end of the 10 s run): ``P_d = 0``: 2.96 %, 3.08 %, 2.29 
 :meth:`ForceController.critical_sensitivity`), so it must stay 0 on purely viscous plants
 such as squeeze flow (``g`` = 1 - 4).
 
-Anti-windup of the sum while the speed is clipped at 0 was tried and not adopted: it left
-the bundled cases unchanged (same deviations per half second), and on an elastic plant
-that relaxes while the press stands still the wound-up sum is what brakes the restart
-(conditional integration let it overshoot to +10.8 % and stop there, against +0.36 %).
+The sum has no anti-windup while the speed is clipped at 0: on an elastic plant that
+relaxes while the press stands still the wound-up sum is what brakes the restart
+(conditional integration overshoots to +10.8 % and stops there, against +0.36 % with the
+wound-up sum), and the bundled cases deviate the same either way.
 
 The text of the thesis equations is garbled in the extraction (a stray ``2`` sits below
 the sum of eq. 4.14, which may be a trapezoidal average or a factor 1/2); both forms are

@@ -28,11 +28,8 @@ GRAM_SCHMIDT_THREADS = 1
 """Numba threads of the Gram-Schmidt kernels in a GMRES solve (``right_gmres`` sets it for
 the solve with :func:`smcsim._parallel.batch_threads`; results do not depend on it: the
 block sums are added in the same order). One, for predictability on a shared machine: a
-parallel region waits for a descheduled thread. Measured on the 2-core VM, the 50
-project/subtract pairs of a 50-iteration GMRES at 192000 cells (basis 51 x 756000),
-medians of 5, one thread / two threads / single-threaded BLAS: no other job 0.84 / 0.49 /
-0.91 s; another job holding a core 0.82 / 1.27 / 0.91 s. The whole 192000-cell GMRES
-with another job holding a core: 5.29 s on one thread, 6.71 s on two (medians of 4)."""
+parallel region waits for a descheduled thread (timings: docs/benchmarks.md, thread
+policy)."""
 
 
 @njit(parallel=True, cache=True, fastmath=True)

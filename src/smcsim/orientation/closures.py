@@ -352,9 +352,9 @@ def _flatten(A: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
 
 # numpy advises the kernel to back large arrays with transparent huge pages. When the
 # parallel kernels then first-touch a new output from several threads, the page faults
-# may wait on kernel memory compaction: measured on a 2-core VM, 1e5 IBOF tensors took
-# 82 ms on 2 threads with the advice and 19 ms without it. New closure outputs are
-# therefore allocated without the advice (numpy's switch is private; without it, the
+# may wait on kernel memory compaction, which makes the first touch several times slower
+# (docs/benchmarks.md, thread policy). New closure outputs are therefore allocated
+# without the advice (numpy's switch is private; without it, the
 # allocation is plain np.empty).
 _SET_HUGEPAGE = getattr(
     getattr(getattr(np, "_core", None), "multiarray", None), "_set_madvise_hugepage", None
