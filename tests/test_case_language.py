@@ -178,3 +178,53 @@ def test_an_orientation_variant_that_runs_as_jeffery_is_refused_in_the_library()
 
     with pytest.raises(ValueError, match=r"'folgar_tucker' with Ci = 0.0 runs as Jeffery's"):
         run_orientation_case(load_case("jeffery_orbit"), ["folgar_tucker"])
+
+
+# -- one bad input per shared table, in the 1D and the 3D case alike ---------------------------
+
+
+@pytest.mark.parametrize("solver", ["rheometer", "flow"])
+@pytest.mark.parametrize(
+    ("table", "value", "message"),
+    [
+        ("mold", {"kind": "flat_box", "length": -0.2},
+         r"mold.length = -0.2: Input should be greater than 0"),
+        ("charge", [{"size": [0.05, 0.05, 0.0]}],
+         r"charge.0.size.2 = 0.0: Input should be greater than 0"),
+        ("material", {"density": 0.0}, r"material.density = 0.0: Input should be greater than 0"),
+        ("friction", {"model": "hydrodynamic", "coefficient": -1.0},
+         r"friction.coefficient = -1.0: Input should be greater than or equal to 0"),
+        ("press", {"profile": [[0.005, -1e-3]]},
+         r"press.profile.0.1 = -0.001: Input should be greater than or equal to 0"),
+        ("sensors", {"positions": [[0.02]]}, r"sensors.positions.0"),
+        ("run", {"final_gap": -1.0}, r"run.final_gap = -1.0: Input should be greater than 0"),
+        ("output", {"checkpoint_interval": 0},
+         r"output.checkpoint_interval = 0: Input should be greater than or equal to 1"),
+    ],
+)  # fmt: skip
+def test_a_bad_value_in_a_shared_table_names_its_key(solver, table, value, message):
+    data = builtin("linear_compression_3d")
+    if solver == "rheometer":
+        data = as_rheometer(data)
+        data.pop("side_friction")
+        data["output"] = {}
+    data[table] = value
+    with pytest.raises(CaseError, match=message):
+        parse_case(data)
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ({"volume_fraction": 1.5}, r"fibers.volume_fraction = 1.5: Input should be less than 1"),
+        ({"aspect_ratio": 0.5}, r"fibers.aspect_ratio = 0.5: Input should be greater than 1"),
+        ({"initial_orientation": "random"}, r"fibers.initial_orientation = 'random'"),
+    ],
+)
+def test_a_bad_value_in_fibers_names_its_key(value, message):
+    data = as_rheometer(builtin("linear_compression_3d"))
+    data.pop("side_friction")
+    data["output"] = {}
+    data["fibers"] = value
+    with pytest.raises(CaseError, match=message):
+        parse_case(data)

@@ -97,6 +97,26 @@ def _is_table(model: type[BaseModel], location: tuple[Any, ...]) -> bool:
     )
 
 
+def _without_tags(model: type[BaseModel], location: tuple[Any, ...]) -> tuple[Any, ...]:
+    """``location`` without the tags pydantic inserts after a tagged union (``mold.stl.path``
+    is ``mold.path``: the key as the case file writes it)."""
+    kept: list[Any] = []
+    current: Any = model
+    for index, part in enumerate(location):
+        members = [m for m in _members(current) if hasattr(m, "model_fields")]
+        if (
+            isinstance(part, str)
+            and len(members) > 1
+            and all(part not in m.model_fields for m in members)
+        ):
+            continue  # a union tag: the next part is a field of the chosen member
+        kept.append(part)
+        current = _annotation_at(model, tuple(kept))
+        if current is None:  # beyond the models (a list entry's item): keep the rest
+            return (*kept, *location[index + 1 :])
+    return tuple(kept)
+
+
 def format_errors(error: ValidationError, model: type[BaseModel], source: str) -> str:
     """One line per problem: ``key = value: message``; a check over a whole table (a
     model validator, whose message names its fields and values) gives ``table: message``,
@@ -104,7 +124,7 @@ def format_errors(error: ValidationError, model: type[BaseModel], source: str) -
     moved to new.key``."""
     lines = [f"invalid case {source}:"]
     for item in error.errors():
-        location = tuple(item["loc"])
+        location = _without_tags(model, tuple(item["loc"]))
         key = ".".join(str(part) for part in location)
         value = item.get("input")
         if item["type"] == MOVED:
