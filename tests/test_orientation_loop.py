@@ -53,8 +53,10 @@ def test_without_the_carried_step_a_continued_integration_differs():
 
 
 def test_the_loop_gives_the_numbers_of_the_call_in_memory(tmp_path):
-    case = load_case("shear_folgar_tucker", {"output.count": 41, "run.strain": 10.0,
-                                             "output.checkpoint_interval": 10})
+    case = load_case(
+        "shear_folgar_tucker",
+        {"output.count": 41, "run.strain": 10.0, "output.checkpoint_interval": 10},
+    )
     memory = run_orientation_case(case, ["orw3", "rsc"])
     looped = run_orientation_case(case, ["orw3", "rsc"], out=tmp_path)
     for a, b in zip(memory.runs, looped.runs, strict=True):
