@@ -120,9 +120,12 @@ def test_closing_stepped_mold_dissipates_the_press_power(slip_top, fibers):
     assert np.sum(friction[stair]) > 0  # the SMC lags behind the mold at the step
 
 
-def test_wall_rows_take_a_wall_velocity_per_row():
-    """``gamma = -(u - u_wall) / (d + eta / lambda)`` per row, with its weight
-    ``eta A (d + eta / lambda)`` and the per-speed lift ``closing / reach``."""
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_wall_rows_take_a_wall_velocity_per_row(sign):
+    """``gamma = -sign (u - u_wall) / (d + eta / lambda)`` per row (sign +1: the wall on
+    the high side of the cell, -1: on its low side, so that ``gamma`` is the velocity
+    derivative there), with its weight ``eta A (d + eta / lambda)`` and the per-speed lift
+    ``sign closing / reach``."""
     rows = _Rows()
     unknown = np.array([0, 1, 2])
     distance = np.full(3, 0.5e-3)
@@ -131,13 +134,15 @@ def test_wall_rows_take_a_wall_velocity_per_row():
     area = np.full(3, 1.0e-6)
     wall_velocity = np.array([-2.0e-3, 1.0e-3, 5.0e-3])
     _wall_rows(
-        rows, unknown, distance, eta, slip, area, [], 2, wall_velocity=wall_velocity,
+        rows, unknown, distance, eta, slip, area, [], 2, 8, sign, wall_velocity=wall_velocity,
         closing=np.array([-1.0, 0.0, -1.0]),
     )  # fmt: skip
     E = rows.matrix(rows.entries, 3)
     reach = distance[:2] + np.array([0.0, ETA / 1.0e8])
     velocity = np.array([1.0e-3, -3.0e-3, 7.0e-3])
     gamma = E @ velocity + np.concatenate(rows.lifts)
-    np.testing.assert_allclose(gamma, -(velocity[:2] - wall_velocity[:2]) / reach, rtol=1e-14)
+    expected = -sign * (velocity[:2] - wall_velocity[:2]) / reach
+    np.testing.assert_allclose(gamma, expected, rtol=1e-14)
     np.testing.assert_allclose(np.concatenate(rows.weights), ETA * area[:2] * reach, rtol=1e-14)
-    np.testing.assert_allclose(np.concatenate(rows.closing_lifts), [-1.0 / reach[0], 0.0])
+    closing = np.concatenate(rows.closing_lifts)
+    np.testing.assert_allclose(closing, [-sign / reach[0], 0.0])

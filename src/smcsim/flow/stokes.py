@@ -131,6 +131,8 @@ class StokesSystem:
     closing_outflow: np.ndarray
     collocated: tuple | None = None
     compressibility: np.ndarray | None = None
+    gradient_parts: _GradientParts | None = None
+    _gradient: tuple | None = None
 
     def cell_strain(self, u: np.ndarray) -> np.ndarray:
         """Cell-centred deviatoric strain rate per fluid cell in Mandel form (n_p, 6) 1/s:
@@ -140,6 +142,24 @@ class StokesSystem:
             return (average @ self.strain_rates(u)).reshape(-1, 6)
         Ec, lift = self.collocated[:2]
         return (Ec @ u + lift).reshape(-1, 6)
+
+    def velocity_gradient(self, u: np.ndarray) -> np.ndarray:
+        """Cell-centred velocity gradient ``L_ij = d u_i / d x_j`` per fluid cell (n_p, 3, 3)
+        1/s, vorticity included.
+
+        The diagonal is the cell's normal rates (the flux form of ``B``: ``tr L = B u / V``
+        with the upper mold's inflow), each off-diagonal component the mean, over the
+        cell's edge rows of that shear plane (wall rows included: their rate is the wall's
+        velocity derivative), of that row's part of the component (``du/dy`` of a
+        ``gamma_xy`` row, and so on). So ``(L + L^T) / 2`` is the strain rate of
+        :meth:`cell_strain` plus ``tr L / 3 I``, and a linear velocity field gives its
+        gradient exactly in every cell whose edges are all inside the SMC."""
+        if self._gradient is None:
+            self._gradient = _gradient_operator(
+                self.gradient_parts, self.kind, self.cells, self.layout.velocity_size
+            )
+        G, lift = self._gradient
+        return (G @ u + lift).reshape(-1, 3, 3)
 
     def strain_rates(self, u: np.ndarray) -> np.ndarray:
         """Rows of ``E u + lift``: strain rates (normal) and engineering shear rates, 1/s."""
@@ -196,20 +216,33 @@ class _Rows:
         self.closing_lifts: list[np.ndarray] = []
         self.cells: list[tuple[np.ndarray, np.ndarray]] = []
         self.vertical: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.gradient: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]] = []
+        self.gradient_lifts: list[tuple[np.ndarray, np.ndarray, int]] = []
 
-    def add(self, terms, weight, kind, cells, lift=None, vertical_terms=(), closing_lift=None):
+    def add(
+        self, terms, weight, kind, cells, lift=None, vertical_terms=(), closing_lift=None,
+        derivatives=None,
+    ):  # fmt: skip
         """Add ``len(weight)`` rows; ``terms`` is a list of (unknown index, coefficient)
         pairs of arrays (index -1: no unknown), ``cells`` a list of pressure-index arrays
         (-1: none); ``vertical_terms`` the subset of ``terms`` that are through-thickness
         derivatives (or wall terms); ``lift`` (1/s) the rows' strain rates of the prescribed
-        velocities and ``closing_lift`` its part per unit closing speed (1/s per m/s)."""
+        velocities and ``closing_lift`` its part per unit closing speed (1/s per m/s).
+        ``derivatives`` (shear rows) names, per term, the velocity-gradient component
+        ``3 i + j`` (``d u_i / d x_j``) the term belongs to, and the lift belongs to the
+        first term's component (the wall rows' single derivative)."""
         n = len(weight)
         if n == 0:
             return
         rows = self.count + np.arange(n)
-        for index, coefficient in terms:
+        for number, (index, coefficient) in enumerate(terms):
             keep = index >= 0
-            self.entries.append((rows[keep], index[keep], np.broadcast_to(coefficient, n)[keep]))
+            values = np.broadcast_to(coefficient, n)[keep]
+            self.entries.append((rows[keep], index[keep], values))
+            if derivatives is not None:
+                self.gradient.append((rows[keep], index[keep], values, derivatives[number]))
+        if derivatives is not None and lift is not None:
+            self.gradient_lifts.append((rows, np.asarray(lift, dtype=float), derivatives[0]))
         for index, coefficient in vertical_terms:
             keep = index >= 0
             self.vertical.append((rows[keep], index[keep], np.broadcast_to(coefficient, n)[keep]))
@@ -333,17 +366,21 @@ def assemble(
     kind = np.concatenate(rows.kinds)
     lift = np.concatenate(rows.lifts)
     closing_lift = np.concatenate(rows.closing_lifts)
-    WE = sp.diags(weights) @ E
-    A = (E.T @ WE).tocsr()
-    V = rows.matrix(rows.vertical, n_u)
-    vertical = (V.T @ sp.diags(weights) @ V).tocsr()
-    in_plane_diagonal = A.diagonal() - vertical.diagonal()
     if rows.cells:
         crow = np.concatenate([c[0] for c in rows.cells])
         ccol = np.concatenate([c[1] for c in rows.cells])
         cells = sp.csr_matrix((np.ones(crow.size), (ccol, crow)), shape=(n_p, rows.count))
     else:
         cells = sp.csr_matrix((n_p, rows.count))
+    if fiber_viscosity is not None:  # the fiber shear-shear terms go onto the edge rows
+        fiber = np.asarray(fiber_viscosity, dtype=float)[ii, jj, kk]
+        edge_weights, fiber_cells = _staggered_fiber(fiber, v_cell, kind, cells)
+        weights = weights + edge_weights
+    WE = sp.diags(weights) @ E
+    A = (E.T @ WE).tocsr()
+    V = rows.matrix(rows.vertical, n_u)
+    vertical = (V.T @ sp.diags(weights) @ V).tocsr()
+    in_plane_diagonal = A.diagonal() - vertical.diagonal()
 
     # constraint rows B u = outflow of each fluid cell (m^3/s): V tr D without the lift,
     # from the areas of the normal strain rates (fluid cells are numbered in C order)
@@ -362,21 +399,74 @@ def assemble(
     if fiber_viscosity is not None:
         average = _cell_average(kind, cells, n_p)
         Ec, lift_c = (average @ E).tocsr(), average @ lift
-        matrices = np.asarray(fiber_viscosity, dtype=float)[ii, jj, kk] * v_cell[:, None, None]
-        block = sp.block_diag(list(matrices), format="csr")
+        block = sp.block_diag(list(fiber_cells * v_cell[:, None, None]), format="csr")
         A = (A + Ec.T @ block @ Ec).tocsr()
         f -= Ec.T @ (block @ lift_c)
         in_plane_diagonal = A.diagonal() - vertical.diagonal()
-        collocated = (Ec, lift_c, block, matrices / v_cell[:, None, None], average)
+        collocated = (Ec, lift_c, block, fiber, average)
     if body_force is not None:
         f += _face_forces(layout, np.asarray(body_force, dtype=float))
     columns = _column_ids(layout)
+    gradient = _GradientParts(
+        normal=normal, normal_lift=wall_speed * closing_zz, terms=rows.gradient,
+        lifts=rows.gradient_lifts,
+    )  # fmt: skip
     return StokesSystem(
         layout=layout, A=A, B=B, f=f, g=g, E=E, lift=lift, weights=weights, kind=kind,
         cells=cells, vertical=vertical, in_plane_diagonal=in_plane_diagonal, columns=columns,
         viscosity=eta, wall_speed=float(wall_speed), closing_lift=closing_lift,
         closing_outflow=closing_outflow, collocated=collocated, compressibility=C,
+        gradient_parts=gradient,
     )  # fmt: skip
+
+
+_SHEAR_MANDEL = ((0, 5), (1, 4), (2, 3))
+"""Shear row kinds (0 xy, 1 xz, 2 yz) and their Mandel indices (sqrt2 D_xy, D_xz, D_yz)."""
+
+
+def _staggered_fiber(fiber: np.ndarray, volume: np.ndarray, kind: np.ndarray, cells):
+    """Split the fiber viscosity of each fluid cell between the staggered edge rows and
+    the cell-centred strain rate.
+
+    ``fiber`` (n_p, 6, 6) Pa s Mandel matrices (:func:`fiber_viscosity_matrix`), ``volume``
+    (n_p,) m^3, ``kind`` (n_rows,) and ``cells`` (n_p, n_rows) as in :class:`StokesSystem`.
+    The dissipation of cell c is ``V_c d.M.d`` with ``d`` its cell-centred Mandel strain
+    rate, whose shear components are the means of the cell's edge rows of that component,
+    ``d_s = mean(gamma) / sqrt2``. Its same-component shear term ``M_ss d_s^2 = M_ss
+    mean(gamma)^2 / 2`` is replaced by ``M_ss mean(gamma^2) / 2``: each of the cell's
+    ``n_s`` edge rows of component s gains the weight ``V_c M_ss / (2 n_s)``. So the normal
+    terms stay at the cell centres, the shear-shear terms act on every edge's own shear
+    rate (an in-plane checkerboard, whose cell mean vanishes, is resisted as a smooth
+    shear is), and only the mixed terms use cell means. Since ``mean(gamma^2) >=
+    mean(gamma)^2``, the form is at least the cell-centred one: positive semidefinite
+    where that one is. Only the positive part of ``M_ss`` moves to the edges (a closure may
+    make it slightly negative). Returns the edge weights (n_rows,) Pa s m^3 and the
+    matrices (n_p, 6, 6) Pa s left for the cell-centred strain rate."""
+    edge_weights = np.zeros(kind.size)
+    remaining = fiber.copy()
+    for component, mandel in _SHEAR_MANDEL:
+        moved = np.clip(fiber[:, mandel, mandel], 0.0, None)
+        remaining[:, mandel, mandel] -= moved
+        incidence = cells @ sp.diags((kind == component).astype(float))
+        count = np.asarray(incidence.sum(axis=1)).ravel()
+        share = np.divide(0.5 * moved * volume, count, out=np.zeros(count.size), where=count > 0)
+        edge_weights += incidence.T @ share
+    return edge_weights, remaining
+
+
+@dataclass(frozen=True)
+class _GradientParts:
+    """What :meth:`StokesSystem.velocity_gradient` builds its operator from: ``normal``
+    the (unknown, coefficient) pairs per component of the cells' normal rates ``D_aa``
+    (cells in pressure order) and ``normal_lift`` (n_p,) 1/s the upper mold's part of
+    ``D_zz``; ``terms`` the shear rows' terms tagged with their gradient component
+    ``(rows, unknowns, coefficients, 3 i + j)`` and ``lifts`` the rows' lifts
+    ``(rows, values, 3 i + j)``."""
+
+    normal: list
+    normal_lift: np.ndarray
+    terms: list
+    lifts: list
 
 
 def _constraint(normal, volume, n_p, n_u) -> sp.csr_matrix:
@@ -420,6 +510,7 @@ def _lateral_rows(
     s_bottom = slip_bottom.T if transpose else slip_bottom
     n0, _n1, _nz = fluid.shape
     plane = 2 if transpose else 1  # shear component code: xz for u, yz for v
+    lateral, other = (1, 0) if transpose else (0, 1)  # the component and the other axis
 
     # interior edges (face i in 1..n0-1, z plane k in 1..nz-1): gamma = du/dz + dw/dx
     quad = (slice(None, -1), slice(1, None))
@@ -439,6 +530,7 @@ def _lateral_rows(
     rows.add(
         [*vertical, (w_index[i, j, k], 1.0 / dx), (w_index[i - 1, j, k], -1.0 / dx)],
         eta_edge * dx * dy * dzc, plane, cells, vertical_terms=vertical,
+        derivatives=(3 * lateral + 2,) * 2 + (6 + lateral,) * 2,
     )  # fmt: skip
 
     # mold walls on the lateral component: upper (level == last) and lower (== first)
@@ -448,7 +540,7 @@ def _lateral_rows(
     i, j, k = np.nonzero(index >= 0)
     u = index[i, j, k]
     half = 0.5 * area[i, j, k] / dy
-    for level, slip in ((last, s_top), (first, s_bottom)):
+    for level, slip, sign in ((last, s_top, 1.0), (first, s_bottom, -1.0)):
         level_pad = _pad(level, 0, -2)
         slip_pad = _pad(slip, 0, 0.0)
         sides = []
@@ -468,7 +560,7 @@ def _lateral_rows(
         cells = [
             np.where(s, pidx_pad[side, j, k], -1) for s, side in zip(sides, (i, i + 1), strict=True)
         ]
-        _wall_rows(rows, u, half, eta_wall, lam, wall_area, cells, plane)
+        _wall_rows(rows, u, half, eta_wall, lam, wall_area, cells, plane, 3 * lateral + 2, sign)
 
     # side walls of the lateral component (neighbours across the other lateral axis); a
     # closed neighbour cell in an open column is a stair face of a mold surface and takes
@@ -487,8 +579,9 @@ def _lateral_rows(
             )  # fmt: skip
             wall_area = np.where(wall, 0.5 * dx * area[i, j, k] / dy, 0.0)
             _wall_rows(
-                rows, u, np.full(u.size, 0.5 * dy), eta_pad[side, j, k], slip, wall_area, [], 0
-            )
+                rows, u, np.full(u.size, 0.5 * dy), eta_pad[side, j, k], slip, wall_area, [], 0,
+                3 * lateral + other, float(step),
+            )  # fmt: skip
 
     # side walls of w: the column on the other side of the lateral axis is closed (a stair
     # face of a mold surface where that column is open, see above)
@@ -513,7 +606,7 @@ def _lateral_rows(
         closing = np.where(upper, -1.0, 0.0)  # the upper mold moves with w = -hdot
         _wall_rows(
             rows, ww, np.full(ww.size, 0.5 * dx), eta_wall, slip, wall_area, cells, plane,
-            wall_velocity=wall_speed * closing, closing=closing,
+            6 + lateral, float(step), wall_velocity=wall_speed * closing, closing=closing,
         )  # fmt: skip
 
 
@@ -541,12 +634,17 @@ def _outlet_mask(layout: Layout, transpose: bool, j: np.ndarray, step: int) -> n
 
 
 def _wall_rows(
-    rows, unknown, distance, eta_wall, slip, wall_area, cells, component,
+    rows, unknown, distance, eta_wall, slip, wall_area, cells, component, derivative, sign,
     wall_velocity=0.0, closing=0.0,
 ):  # fmt: skip
-    """Wall rows ``gamma = -(u - u_wall) / reach``, ``reach = d + eta / lambda``, with
+    """Wall rows ``gamma = -sign (u - u_wall) / reach``, ``reach = d + eta / lambda``, with
     weight ``eta A reach`` (the Robin term ``beta (u - u_wall)^2 A``) and the lift
-    ``u_wall / reach``. Per row (arrays of ``unknown``'s shape, or scalars): ``distance``
+    ``sign u_wall / reach``: ``gamma`` is the velocity derivative ``derivative``
+    (``3 i + j``: ``d u_i / d x_j``) at the wall, ``sign`` +1 for a wall on the high side
+    of the cell along ``x_j`` (``(u_wall - u) / reach``), -1 on its low side; the sign
+    matters only where the rows are averaged over a cell (the cell strain rate and
+    velocity gradient), not for the dissipation. Per row (arrays of ``unknown``'s shape,
+    or scalars): ``distance``
     d (m) from the face to the wall, ``eta_wall`` (Pa s), ``slip`` lambda (N s/m^3),
     ``wall_area`` A (m^2), ``wall_velocity`` u_wall (m/s) the wall's velocity along the
     unknown's component and ``closing`` (m/s per m/s) its part per unit closing speed
@@ -565,10 +663,10 @@ def _wall_rows(
     cells = [c[keep] for c in cells]
     with np.errstate(divide="ignore"):
         reach = distance + np.where(np.isinf(slip), 0.0, eta_wall / slip)
-    terms = [(unknown, -1.0 / reach)]
+    terms = [(unknown, -sign / reach)]
     rows.add(
-        terms, eta_wall * wall_area * reach, component, cells, lift=wall_velocity / reach,
-        vertical_terms=terms, closing_lift=closing / reach,
+        terms, eta_wall * wall_area * reach, component, cells, lift=sign * wall_velocity / reach,
+        vertical_terms=terms, closing_lift=sign * closing / reach, derivatives=(derivative,),
     )  # fmt: skip
 
 
@@ -596,7 +694,7 @@ def _in_plane_shear_rows(rows, layout, eta, height, loose):
     cells = [pidx[a, b, k] for a, b in corners]
     rows.add(
         [(u_hi, 1.0 / dy), (u_lo, -1.0 / dy), (v_hi, 1.0 / dx), (v_lo, -1.0 / dx)],
-        eta_edge * dx * dy * h_edge, 0, cells,
+        eta_edge * dx * dy * h_edge, 0, cells, derivatives=(1, 1, 3, 3),
     )  # fmt: skip
 
 
@@ -637,6 +735,67 @@ def _cell_average(kind, cells, n_p):
     stacked = sp.vstack(blocks, format="csr")  # component-major
     order = (np.arange(6)[None, :] * n_p + np.arange(n_p)[:, None]).ravel()
     return stacked[order]
+
+
+_GRADIENT_PLANE = {1: 0, 3: 0, 2: 1, 6: 1, 5: 2, 7: 2}
+"""Off-diagonal gradient components ``3 i + j`` and their shear row kinds (0 xy, 1 xz,
+2 yz)."""
+
+
+def _gradient_operator(parts: _GradientParts, kind: np.ndarray, cells, n_u: int):
+    """Sparse operator (9 n_p, n_u) 1/s per m/s and lift (9 n_p,) 1/s of
+    :meth:`StokesSystem.velocity_gradient`, rows interleaved per cell (``L_ij`` at
+    ``9 c + 3 i + j``)."""
+    n_p, n_rows = cells.shape
+    cell = np.arange(n_p)
+    blocks, lifts = [], []
+    rows = np.concatenate([t[0] for t in parts.terms]) if parts.terms else np.zeros(0, int)
+    cols = np.concatenate([t[1] for t in parts.terms]) if parts.terms else np.zeros(0, int)
+    vals = np.concatenate([t[2] for t in parts.terms]) if parts.terms else np.zeros(0)
+    tags = np.concatenate([np.full(t[0].size, t[3]) for t in parts.terms]) if parts.terms else (
+        np.zeros(0, int)
+    )  # fmt: skip
+    lift_rows = np.concatenate([t[0] for t in parts.lifts]) if parts.lifts else np.zeros(0, int)
+    lift_vals = np.concatenate([t[1] for t in parts.lifts]) if parts.lifts else np.zeros(0)
+    lift_tags = (
+        np.concatenate([np.full(t[0].size, t[2]) for t in parts.lifts])
+        if parts.lifts
+        else np.zeros(0, int)
+    )
+    averages = {}
+    for component in range(3):
+        incidence = cells @ sp.diags((kind == component).astype(float))
+        count = np.asarray(incidence.sum(axis=1)).ravel()
+        scale = np.divide(1.0, count, out=np.zeros(n_p), where=count > 0)
+        averages[component] = (sp.diags(scale) @ incidence).tocsr()
+    for tag in range(9):
+        i, j = divmod(tag, 3)
+        if i == j:
+            pairs = parts.normal[i]
+            keep = [index >= 0 for index, _ in pairs]
+            block = sp.csr_matrix(
+                (
+                    np.concatenate([np.broadcast_to(c, k.shape)[k] for (_, c), k in zip(pairs,
+                                    keep, strict=True)]),
+                    (np.concatenate([cell[k] for k in keep]),
+                     np.concatenate([index[k] for (index, _), k in zip(pairs, keep,
+                                     strict=True)])),
+                ),
+                shape=(n_p, n_u),
+            )  # fmt: skip
+            blocks.append(block)
+            lifts.append(parts.normal_lift if i == 2 else np.zeros(n_p))
+            continue
+        mine = tags == tag
+        rates = sp.csr_matrix((vals[mine], (rows[mine], cols[mine])), shape=(n_rows, n_u))
+        lift = np.bincount(lift_rows[lift_tags == tag], weights=lift_vals[lift_tags == tag],
+                           minlength=n_rows)  # fmt: skip
+        average = averages[_GRADIENT_PLANE[tag]]
+        blocks.append(average @ rates)
+        lifts.append(average @ lift)
+    stacked = sp.vstack(blocks, format="csr")  # component-major
+    order = (np.arange(9)[None, :] * n_p + np.arange(n_p)[:, None]).ravel()
+    return stacked[order], np.concatenate(lifts)[order]
 
 
 def _face_forces(layout: Layout, body_force: np.ndarray) -> np.ndarray:
