@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from smcsim.core import validate
 from smcsim.io.writers import atomic_write_bytes
 
 __all__ = [
@@ -21,6 +22,8 @@ __all__ = [
     "plot_fill_top_view",
     "plot_orientation_comparison",
     "plot_orientation_history",
+    "plot_orientation_through_thickness",
+    "plot_orientation_top_view",
     "plot_patch_curves",
     "plot_patch_damage",
     "plot_press_history",
@@ -356,4 +359,199 @@ def plot_patch_damage(
     axes[-1, 0].set_xlabel("x (mm)")
     axes[0, 0].set_title(title)
     figure.tight_layout()
+    return _save(figure, path)
+
+
+#: At most about this many orientation ellipses per side of a top view; finer grids draw
+#: every k-th column.
+_ELLIPSES_PER_SIDE = 40
+
+
+def _real_or_nan(name: str, values, shape) -> np.ndarray:
+    """``values`` as float64 of ``shape`` (as in :func:`validate.array_shape`) with real
+    entries that are finite or NaN (NaN: no SMC); ``ValueError`` naming ``name``."""
+    values = validate.array_shape(name, values, shape)
+    if values.dtype.kind not in "iuf":
+        raise validate.error(f"{name}.dtype", str(values.dtype), "not real numbers", "floats")
+    values = np.asarray(values, dtype=np.float64)
+    infinite = np.isinf(values)
+    if infinite.any():
+        index = np.unravel_index(int(np.flatnonzero(infinite)[0]), values.shape)
+        label = f"{name}[{', '.join(str(int(i)) for i in index)}]"
+        raise validate.error(label, float(values[index]), "not finite", "finite, or NaN: no SMC")
+    return values
+
+
+def plot_orientation_top_view(
+    path: str | Path, origin, spacing, A_top: np.ndarray, mask: np.ndarray, *, title: str
+) -> Path:
+    """Top view of the fiber orientation: maps of A_xx and A_yy and orientation ellipses.
+
+    Parameters
+    ----------
+    path : PNG file to write (atomically).
+    origin : (3,) m, the grid's lower corner (x0, y0, z0); only x0, y0 are used.
+    spacing : (3,) m, the cell size (dx, dy, dz) > 0; only dx, dy are used.
+    A_top : (nx, ny, 3, 3) orientation tensor of each column, averaged over its thickness
+        (the caller weights the average, e.g. by SMC mass). Entries outside ``mask`` are
+        not used (NaN is fine there); inside they must be finite.
+    mask : (nx, ny) bool, True where the column holds SMC; the rest stays blank.
+    title : figure title.
+
+    Three panels, x and y in mm with equal axes: A_xx and A_yy on the cells
+    (``pcolormesh`` over the cell edges ``x0 + i dx``) with one colour scale 0..1, and one
+    ellipse per column (per k-th column in x and y, k = ceil(max(nx, ny) / 40), when the
+    grid is finer) from :func:`smcsim.orientation.orientation_ellipse`: semi-axes
+    proportional to the in-plane eigenvalues, the major one along the principal in-plane
+    direction. An eigenvalue of 1 (all fibers along one direction) gives a semi-axis of
+    0.45 times the spacing of the ellipses, so neighbours never overlap; planar isotropic
+    columns are circles of half that radius. The ellipse panel shades the columns with SMC
+    light grey, so the part's outline shows; the rest stays white in every panel.
+
+    Raises
+    ------
+    ValueError naming the argument for wrong shapes (nx, ny >= 1), a non-boolean
+    ``mask``, a spacing that is not > 0 or a non-finite tensor inside ``mask``.
+    """
+    from matplotlib.collections import EllipseCollection
+
+    # here, not at the top: importing smcsim.orientation loads numba and scipy.spatial
+    from smcsim.orientation.principal import orientation_ellipse
+
+    origin = validate.finite_array("origin", origin, (3,), unit="m")
+    spacing = validate.positive("spacing", validate.array_shape("spacing", spacing, (3,)), "m")
+    A_top = validate.array_shape("A_top", A_top, ("nx", "ny", 3, 3))
+    nx, ny = A_top.shape[:2]
+    if nx == 0 or ny == 0:
+        raise validate.error("A_top.shape", A_top.shape, "no columns", "nx, ny >= 1")
+    mask = validate.array_shape("mask", mask, (nx, ny))
+    if mask.dtype != np.bool_:
+        raise validate.error("mask.dtype", str(mask.dtype), "not boolean", "bool")
+    if A_top.dtype.kind not in "iuf":
+        raise validate.error("A_top.dtype", str(A_top.dtype), "not real numbers", "floats")
+    A_top = np.asarray(A_top, dtype=np.float64)
+    bad = mask[:, :, None, None] & ~np.isfinite(A_top)
+    if bad.any():
+        index = np.unravel_index(int(np.flatnonzero(bad)[0]), A_top.shape)
+        raise validate.error(
+            f"A_top[{', '.join(str(int(i)) for i in index)}]", float(A_top[index]),
+            "not finite inside mask", "finite where mask is True",
+        )  # fmt: skip
+    # Only columns with SMC count; the others become NaN (blank in every panel).
+    A_top = np.where(mask[:, :, None, None], A_top, np.nan)
+    x_edges = (origin[0] + spacing[0] * np.arange(nx + 1)) * 1e3
+    y_edges = (origin[1] + spacing[1] * np.arange(ny + 1)) * 1e3
+    figure, panels = plt.subplots(1, 3, figsize=(15.0, 4.8), layout="constrained")
+    for panel, (name, i) in zip(panels[:2], (("A_xx", 0), ("A_yy", 1)), strict=True):
+        mesh = panel.pcolormesh(
+            x_edges, y_edges, np.ma.masked_invalid(A_top[:, :, i, i].T), cmap="viridis",
+            vmin=0.0, vmax=1.0, shading="flat",
+        )  # fmt: skip
+        panel.set_title(name)
+    figure.colorbar(mesh, ax=list(panels[:2]), label="orientation tensor component", shrink=0.7)
+    # Ellipses: every k-th column, starting half a stride in so that they sit centred.
+    stride = max(1, int(np.ceil(max(nx, ny) / _ELLIPSES_PER_SIDE)))
+    i = np.arange(stride // 2, nx, stride)
+    j = np.arange(stride // 2, ny, stride)
+    semi_axes, angle = orientation_ellipse(A_top[np.ix_(i, j)])  # (ni, nj, 2), (ni, nj)
+    centres_x = (origin[0] + spacing[0] * (i + 0.5)) * 1e3
+    centres_y = (origin[1] + spacing[1] * (j + 0.5)) * 1e3
+    centres = np.stack(np.meshgrid(centres_x, centres_y, indexing="ij"), axis=-1)
+    shown = mask[np.ix_(i, j)]
+    scale = 0.45 * stride * min(spacing[0], spacing[1]) * 1e3  # mm per unit eigenvalue
+    ellipses = panels[2]
+    ellipses.pcolormesh(
+        x_edges, y_edges, np.ma.masked_where(~mask.T, np.ones((ny, nx))), cmap="Greys",
+        vmin=0.0, vmax=8.0, shading="flat",
+    )  # fmt: skip
+    collection = EllipseCollection(
+        widths=2.0 * scale * semi_axes[shown][:, 0],  # full axis lengths in mm
+        heights=2.0 * scale * semi_axes[shown][:, 1],
+        angles=np.degrees(angle[shown]),
+        units="xy",
+        offsets=centres[shown],
+        offset_transform=ellipses.transData,
+        facecolors="C0",
+        edgecolors="k",
+        linewidths=0.6,
+        alpha=0.8,
+    )
+    ellipses.add_collection(collection)
+    ellipses.set_title("orientation ellipses (in-plane eigenvalues)")
+    if not mask.any():
+        for panel in panels:
+            panel.text(0.5, 0.5, "no SMC", ha="center", va="center", transform=panel.transAxes)
+    for panel in panels:
+        panel.set_xlim(x_edges[0], x_edges[-1])
+        panel.set_ylim(y_edges[0], y_edges[-1])
+        panel.set_aspect("equal")
+        panel.set(xlabel="x (mm)", ylabel="y (mm)")
+    figure.suptitle(title)
+    return _save(figure, path)
+
+
+def plot_orientation_through_thickness(
+    path: str | Path, z: np.ndarray, A_columns: np.ndarray, labels, *, title: str
+) -> Path:
+    """Orientation through the thickness at sensor columns: A_xx, A_yy, A_zz and A_xy
+    against the height z in mm, one panel per sensor (at most four panels a row).
+
+    Parameters
+    ----------
+    path : PNG file to write (atomically).
+    z : (nz,) m, increasing cell-centre heights of the grid's levels.
+    A_columns : (n_sensors, nz, 3, 3) orientation tensor per sensor column and level, NaN
+        where the level holds no SMC (a gap in the line); n_sensors >= 1.
+    labels : n_sensors texts, the panel titles (e.g. the sensor name and its x, y).
+    title : figure title.
+
+    The component is on the horizontal axis (-0.5 to 1; A_xy lies in [-1/2, 1/2] and the
+    diagonal in [0, 1]) and z on the vertical one, as the thickness direction is vertical
+    in the mold; panels share both axes. A column without SMC reads "no SMC".
+
+    Raises
+    ------
+    ValueError naming the argument for wrong shapes, ``z`` not increasing, no sensors,
+    the wrong number of labels or infinite entries in ``A_columns``.
+    """
+    z = validate.increasing("z", z, "m")
+    if len(z) == 0:
+        raise validate.error("z.shape", z.shape, "no levels", "(nz,) with nz >= 1")
+    A_columns = _real_or_nan("A_columns", A_columns, ("n_sensors", len(z), 3, 3))
+    count = A_columns.shape[0]
+    if count == 0:
+        raise validate.error("A_columns.shape", A_columns.shape, "no sensors", ">= 1 sensor")
+    labels = [str(label) for label in labels]
+    if len(labels) != count:
+        raise validate.error(
+            "len(labels)", len(labels), "not one label per sensor", f"{count} (A_columns)"
+        )
+    columns = min(count, 4)
+    rows = -(-count // columns)
+    figure, panels = plt.subplots(
+        rows, columns, figsize=(3.4 * columns, 3.6 * rows), sharex=True, sharey=True,
+        squeeze=False, layout="constrained",
+    )  # fmt: skip
+    heights = z * 1e3  # mm
+    # Axis limits: the cell faces half a step outside the first and the last centre.
+    below = 0.5 * (heights[1] - heights[0]) if len(z) > 1 else 0.5
+    above = 0.5 * (heights[-1] - heights[-2]) if len(z) > 1 else 0.5
+    components = (("A_xx", 0, 0), ("A_yy", 1, 1), ("A_zz", 2, 2), ("A_xy", 0, 1))
+    for panel, label, A in zip(panels.ravel(), labels, A_columns, strict=False):
+        for (name, i, j), color in zip(components, ("C0", "C1", "C2", "C3"), strict=True):
+            panel.plot(A[:, i, j], heights, ".-", color=color, label=name)
+        if np.isnan(A).any(axis=(1, 2)).all():
+            panel.text(0.5, 0.5, "no SMC", ha="center", va="center", transform=panel.transAxes)
+        panel.axvline(0.0, color="0.6", linewidth=0.6)
+        panel.set_title(label, fontsize="medium")
+        panel.grid(alpha=0.3)
+    for panel in panels.ravel()[count:]:  # the unused end of the last row
+        panel.set_visible(False)
+        panels[-2, list(panels[-1]).index(panel)].xaxis.set_tick_params(labelbottom=True)
+    panels[0, 0].set_xlim(-0.5, 1.0)
+    panels[0, 0].set_ylim(heights[0] - below, heights[-1] + above)
+    panels[0, 0].legend(fontsize="small")
+    figure.supxlabel("orientation tensor component")
+    figure.supylabel("z (mm)")
+    figure.suptitle(title)
     return _save(figure, path)

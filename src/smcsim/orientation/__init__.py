@@ -4,7 +4,9 @@ Interfaces other code relies on (architecture.md): :func:`closure`, :func:`rate`
 :func:`evolve`, :func:`cox_aspect_ratio`, :func:`zhang_aspect_ratio`,
 :func:`shape_factor`, :func:`jeffery_angle`. Also: random directions and the A0
 projection (thesis 5.1, 5.2), discrete orientation tensors (5.46), concentration regimes
-(2.5 - 2.7) and contact estimates (2.51, 2.54).
+(2.5 - 2.7), contact estimates (2.51, 2.54), and principal values, directions and in-plane
+ellipses of orientation tensors for output (:func:`principal_orientation`,
+:func:`orientation_ellipse`).
 """
 
 from smcsim.orientation.aspect import (
@@ -40,6 +42,7 @@ from smcsim.orientation.flows import (
 )
 from smcsim.orientation.integrate import IntegrationStats, evolve
 from smcsim.orientation.models import MODELS, OrientationModel, model_names, rate
+from smcsim.orientation.principal import orientation_ellipse, principal_orientation
 from smcsim.orientation.sampling import (
     INITIAL_STATES,
     discrete_orientation_tensor,
@@ -74,10 +77,12 @@ __all__ = [
     "model_names",
     "monte_carlo_contacts",
     "number_density",
+    "orientation_ellipse",
     "orientation_functions",
     "orientation_functions_named",
     "planar_elongation",
     "planar_elongation_gradient",
+    "principal_orientation",
     "project_directions",
     "random_directions",
     "rate",
