@@ -157,8 +157,15 @@ def conduct(
 
 def viscous_heat(solution, properties: ThermalProperties) -> np.ndarray:
     """Viscous heating ``eta gamma_dot^2 V / (rho c_p)`` per cell in K m^3/s (the rate of
-    the energy variable ``T V_smc`` of the flow solver), (nx, ny, nz)."""
+    the energy variable ``T V_smc`` of the flow solver), (nx, ny, nz); with fibers, plus
+    their dissipation ``d.M.d V`` at the cell-centred Mandel strain rate d (M the fiber
+    part of the viscosity tensor, :func:`smcsim.flow.stokes.fiber_viscosity_matrix`)."""
     fields = solution.cell_fields()
     layout = solution.layout
     power = fields["viscosity"] * fields["shear_rate"] ** 2 * layout.volume  # W
+    system = solution.system
+    if system.collocated is not None:  # the fibers' part d':M:d' V at the cell strain rate
+        d = system.cell_strain(solution.u)
+        fiber = np.einsum("ci,cij,cj->c", d, system.collocated[3], d)
+        power[layout.fluid] += fiber * layout.volume[layout.fluid]
     return np.where(layout.fluid, power, 0.0) / (properties.density * properties.heat_capacity)

@@ -86,6 +86,7 @@ def picard_solve(
     tolerance: float,
     iterations: int,
     warm: WarmStart,
+    fiber_relative: np.ndarray | None = None,
 ) -> PicardResult:
     """Picard iterations of the momentum balance on ``layout`` with the upper mold closing
     at ``speed`` m/s (see the module docstring).
@@ -97,7 +98,10 @@ def picard_solve(
     ``eos_pressure`` as :func:`smcsim.flow.stokes.assemble` takes them; ``rtol`` and
     ``method`` of the linear solve; at most ``iterations`` iterations to ``tolerance``.
     ``warm`` is read for the initial guess and the preconditioner and updated after each
-    linear solve (preconditioner) and at the end (fields)."""
+    linear solve (preconditioner) and at the end (fields). ``fiber_relative``
+    (nx, ny, nz, 6, 6) is the fiber part of the viscosity tensor per unit paste viscosity
+    (:meth:`smcsim.flow.fibers.FiberSuspension.relative_viscosity`): each iteration adds
+    it times the iteration's ``eta`` to ``fiber_viscosity``."""
     nx, ny, _ = layout.shape
     shear_rate = np.zeros(layout.shape)
     slip_top = slip_bottom = np.zeros((nx, ny))
@@ -115,11 +119,15 @@ def picard_solve(
     for count in range(1, iterations + 1):  # noqa: B007
         eta = np.asarray(viscosity(temperature, shear_rate), dtype=float)
         eta = np.broadcast_to(eta, layout.shape)
+        fiber = fiber_viscosity
+        if fiber_relative is not None:
+            scaled = eta[..., None, None] * fiber_relative
+            fiber = scaled if fiber is None else fiber + scaled
         system = assemble(
             layout, eta, wall_speed=speed, slip_top=slip_top, slip_bottom=slip_bottom,
             slip_side=side, body_force=body_force, outflow=outflow,
             compressibility=compressibility, eos_pressure=eos_pressure,
-            fiber_viscosity=fiber_viscosity,
+            fiber_viscosity=fiber,
         )  # fmt: skip
         u_new, p, report, warm.preconditioner = solve(
             system, method=method, rtol=rtol, initial=guess,

@@ -27,6 +27,7 @@ import numpy as np
 
 from smcsim.core import validate
 from smcsim.flow.energy import conduct, viscous_heat
+from smcsim.flow.fibers import FiberSuspension, orientation_of, orientation_rows
 from smcsim.flow.krylov import SolveReport
 from smcsim.flow.layout import Layout
 from smcsim.flow.momentum import (
@@ -58,7 +59,9 @@ class FlowState:
     overfilled cell is emptied), ``outflow_volume`` m^3 and ``outflow_mass`` kg that left
     through open sides; ``charge`` (n_stacks, nx, ny, nz) kg, optional, the SMC mass that
     came from each stack (a tracer moved with the mass: it sums to ``mass``; knit lines
-    lie where the stacks' material meets)."""
+    lie where the stacks' material meets); ``orientation`` (6, nx, ny, nz) kg, optional,
+    the fiber orientation tensor times the mass, ``m A`` in
+    :func:`smcsim.tensors.to_sym6` order (:mod:`smcsim.flow.fibers`)."""
 
     time: float
     stroke: float
@@ -70,14 +73,35 @@ class FlowState:
     outflow_volume: float = 0.0
     outflow_mass: float = 0.0
     charge: np.ndarray | None = None
+    orientation: np.ndarray | None = None
 
     def extensive(self) -> np.ndarray:
         """The transported extensive quantities per cell (n, nx, ny, nz): mass kg, energy
-        K kg (mass times temperature), then the ``charge`` masses kg."""
+        K kg (mass times temperature), then the ``charge`` masses kg and the
+        ``orientation`` rows kg."""
         rows = [self.mass, self.mass * self.temperature]
         if self.charge is not None:
             rows.extend(self.charge)
+        if self.orientation is not None:
+            rows.extend(self.orientation)
         return np.stack(rows)
+
+    def with_extensive(self, extras: np.ndarray, **changes) -> FlowState:
+        """This state with the mass, charge and orientation rows of ``extras`` (the
+        layout of :meth:`extensive`) and the other ``changes``."""
+        stacks = 0 if self.charge is None else len(self.charge)
+        return replace(
+            self, mass=extras[0], charge=None if self.charge is None else extras[2 : 2 + stacks],
+            orientation=None if self.orientation is None else extras[2 + stacks : 2 + stacks + 6],
+            **changes,
+        )  # fmt: skip
+
+    def orientation_tensor(self) -> np.ndarray | None:
+        """The orientation tensor A (nx, ny, nz, 3, 3) of each cell (0 where there is no
+        SMC), or ``None`` without fibers."""
+        if self.orientation is None:
+            return None
+        return orientation_of(self.orientation, self.mass)
 
     def charge_fractions(self) -> np.ndarray | None:
         """Fraction (n_stacks, nx, ny, nz) of each cell's SMC that came from each stack
@@ -165,7 +189,9 @@ class FlowSolver:
     incompressible); ``friction`` the law on the mold surfaces, ``side_friction`` on the
     side walls (a velocity-weakening law is replaced by its convex relaxation unless it says
     ``relaxed = False``, :func:`smcsim.rheology.friction.solver_law`, as in the 1D model);
-    ``open_sides`` outlet sides of the grid; ``rtol``/``method`` of the linear
+    ``open_sides`` outlet sides of the grid; ``fibers`` the fiber suspension whose
+    orientation the state carries (:mod:`smcsim.flow.fibers`: its viscosity tensor enters
+    every solve and its orientation evolves every step); ``rtol``/``method`` of the linear
     solve; the Picard iterations (at most ``picard_iterations``) end once the viscosity
     at the new shear rates is within ``10 picard_tolerance`` of the one used and, for a
     nonlinear friction law, the velocities changed by less than ``picard_tolerance``
@@ -192,6 +218,7 @@ class FlowSolver:
         picard_tolerance: float = 1e-4,
         picard_iterations: int = 40,
         body_force: np.ndarray | None = None,
+        fibers: FiberSuspension | None = None,
     ) -> None:
         self.spacing = tuple(float(s) for s in spacing)
         self.z_edges = np.asarray(z_edges, dtype=float)
@@ -217,7 +244,9 @@ class FlowSolver:
         self.picard_tolerance = picard_tolerance
         self.picard_iterations = picard_iterations
         self.body_force = body_force
+        self.fibers = fibers
         self._warm = WarmStart()  # the last solve's preconditioner and fields
+        self._relative: tuple | None = None  # (orientation rows, their fiber viscosity)
 
     @property
     def cell_area(self) -> float:
@@ -266,12 +295,48 @@ class FlowSolver:
             fiber_viscosity=fiber_viscosity, outflow=outflow, compressibility=compressibility,
             eos_pressure=eos_pressure, rtol=self.rtol, method=self.method,
             tolerance=self.picard_tolerance, iterations=self.picard_iterations, warm=self._warm,
+            fiber_relative=self._fiber_relative(state),
         )  # fmt: skip
         force = picard.system.upper_mold_force(picard.u, picard.p)
         return FlowSolution(
             layout, picard.system, picard.u, picard.p, force, picard.reports, picard.viscosity,
             picard.iterations, picard.converged,
         )  # fmt: skip
+
+    def _fiber_relative(self, state: FlowState) -> np.ndarray | None:
+        """The fiber part of the viscosity tensor per unit paste viscosity in every cell
+        holding SMC (nx, ny, nz, 6, 6), or None without fibers (kept for the same state)."""
+        if self.fibers is None or state.orientation is None:
+            return None
+        if self._relative is not None and self._relative[0] is state.orientation:
+            return self._relative[1]
+        held = state.mass > 0
+        relative = np.zeros((*state.mass.shape, 6, 6))
+        relative[held] = self.fibers.relative_viscosity(state.orientation_tensor()[held])
+        self._relative = (state.orientation, relative)
+        return relative
+
+    def _orientation_source(self, state: FlowState, solution: FlowSolution, dt: float):
+        """The orientation rows (6, nx, ny, nz) kg after ``dt`` s of the orientation
+        source (:meth:`smcsim.flow.fibers.FiberSuspension.advance`) in every cell holding
+        SMC: a fluid cell with its own velocity gradient, a front cell (SMC, not fluid) with
+        the mean gradient of its fluid face neighbours (none: no source)."""
+        layout = solution.layout
+        L = np.zeros((*layout.shape, 3, 3))
+        L[layout.fluid] = solution.system.velocity_gradient(solution.u)
+        fluid = layout.fluid.astype(float)
+        total = np.zeros(L.shape)
+        count = np.zeros(layout.shape)
+        for axis in range(3):
+            for step in (-1, 1):
+                total += np.roll(L, step, axis=axis) * _inside(fluid, axis, step)[..., None, None]
+                count += _inside(fluid, axis, step)
+        front = (state.mass > 0) & ~layout.fluid & (count > 0)
+        L[front] = total[front] / count[front][:, None, None]
+        moving = layout.fluid | front
+        A = state.orientation_tensor()
+        A[moving] = self.fibers.advance(A[moving], L[moving], dt)
+        return orientation_rows(state.mass, A)
 
     def _secant_slip(self, system: StokesSystem, u: np.ndarray) -> tuple[np.ndarray, ...]:
         """The secant slip coefficients of this solver's friction law at the velocities
@@ -299,6 +364,8 @@ class FlowSolver:
         self, state: FlowState, solution: FlowSolution, dt: float, speed: float
     ) -> FlowState:
         """Move SMC with the solved velocities for ``dt`` s, then the mold by ``speed dt``."""
+        if self.fibers is not None and state.orientation is not None:
+            state = replace(state, orientation=self._orientation_source(state, solution, dt))
         volume, extras, lost, inflows = donor_cell_step(
             solution.layout, state.smc_volume, state.extensive(), solution.u, dt, self.cell_area
         )
@@ -317,18 +384,16 @@ class FlowSolver:
                 temperature, mass / self.reference_density, geometry, dt, self.thermal,
                 self.mold_temperature,
             )  # fmt: skip
-        return replace(
-            state,
+        return state.with_extensive(
+            extras,
             time=state.time + dt,
             stroke=stroke,
             smc_volume=volume,
-            mass=mass,
             fluid=fluid,
             temperature=temperature,
             last_step=dt,
             outflow_volume=state.outflow_volume + lost[0],
             outflow_mass=state.outflow_mass + lost[1],
-            charge=None if state.charge is None else extras[2:],
         )
 
     def settle(self, state: FlowState) -> FlowState:
@@ -342,10 +407,7 @@ class FlowSolver:
             extras[1], extras[0], out=np.full(volume.shape, self.mold_temperature),
             where=extras[0] > 0,
         )  # fmt: skip
-        return replace(
-            state, smc_volume=volume, mass=extras[0], fluid=fluid, temperature=temperature,
-            charge=None if state.charge is None else extras[2:],
-        )  # fmt: skip
+        return state.with_extensive(extras, smc_volume=volume, fluid=fluid, temperature=temperature)
 
     def _settled(self, volume, extras, fluid, stroke, inflows):
         """:func:`smcsim.flow.transport.settle_cells` in the cavity at ``stroke``: the
@@ -355,3 +417,13 @@ class FlowSolver:
             volume, extras, fluid, z_lower, z_upper, self.spacing, self.z_edges, inflows,
             compressible=self.eos is not None,
         )  # fmt: skip
+
+
+def _inside(field: np.ndarray, axis: int, step: int) -> np.ndarray:
+    """``np.roll(field, step, axis)`` with the wrapped-around layer zeroed: each cell's
+    value of its neighbour at ``-step`` along ``axis`` (0 beyond the grid)."""
+    out = np.roll(field, step, axis=axis)
+    edge = [slice(None)] * field.ndim
+    edge[axis] = 0 if step > 0 else -1
+    out[tuple(edge)] = 0.0
+    return out

@@ -85,6 +85,7 @@ def evolve(
     stats: IntegrationStats | None = None,
     first_step: float | None = None,
     first_rate: np.ndarray | None = None,
+    orientation_tolerance: float = 1e-8,
     **params: float,
 ) -> np.ndarray:
     """Integrate ``dA/dt = rate(model, A, L(t))`` for a batch of initial states.
@@ -105,6 +106,9 @@ def evolve(
     first_step : the first step size tried (s); None: estimated (Hairer, Norsett & Wanner).
     first_rate : the rate at ``t[0]`` as ``stats.next_rate`` gives it, ``(N, 6)``; None:
         evaluated (a continued integration then costs one rate evaluation more).
+    orientation_tolerance : tolerance of the checks of ``A0`` (symmetry, trace 1, smallest
+        eigenvalue ``>= -tolerance``); a continuation from states that a closure drove
+        slightly negative (IBOF: A_zz about -8e-5 in planar elongation) passes a larger one.
 
     Returns
     -------
@@ -115,7 +119,7 @@ def evolve(
     validate.in_range("xi", xi, lower=-1.0, upper=1.0)
     validate.positive("rtol", rtol)
     validate.positive("atol", atol)
-    A0 = check_orientation_tensor(A0, name="A0")
+    A0 = check_orientation_tensor(A0, name="A0", tol=orientation_tolerance)
     t = validate.increasing("t", t, "s", strict=False)
     if t.size == 0:
         raise validate.error("len(t)", 0, "no times", "at least one time")

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from smcsim.flow.fibers import FiberSuspension, orientation_rows
 from smcsim.flow.linear import FlowSolverError
 from smcsim.flow.solver import FlowSolution, FlowSolver, FlowState
 from smcsim.geometry import (
@@ -37,8 +38,15 @@ from smcsim.geometry import (
 )
 from smcsim.geometry.charges import Charge, charge_points
 from smcsim.io.fields import PvdCollection, write_grid_vtu
-from smcsim.io.plots import plot_charge_top_view, plot_fill_top_view, plot_press_history
+from smcsim.io.plots import (
+    plot_charge_top_view,
+    plot_fill_top_view,
+    plot_orientation_through_thickness,
+    plot_orientation_top_view,
+    plot_press_history,
+)
 from smcsim.io.schema import CavityFlowCase
+from smcsim.orientation.principal import principal_orientation
 from smcsim.press import ControllerState, Press, PressComplianceError
 from smcsim.simulation._common import (
     COMPRESSIBLE_DAMPING,
@@ -65,6 +73,19 @@ HISTORY_COLUMNS = (
     "krylov_iterations",
     "picard_converged",
 )
+ORIENTATION_COLUMNS = (
+    "mean_A_xx",
+    "mean_A_yy",
+    "mean_A_zz",
+    "mean_A_xy",
+    "min_eigenvalue_A",
+)
+"""History columns of a case with fibers: the mass-weighted mean orientation of the SMC
+and the smallest eigenvalue of A over the cells holding SMC."""
+SENSOR_COMPONENTS = (("xx", 0, 0), ("yy", 1, 1), ("zz", 2, 2), ("xy", 0, 1), ("xz", 0, 2),
+                     ("yz", 1, 2))  # fmt: skip
+"""Components of A written per sensor (``sensor_k_A_xx``, ...): the mass-weighted mean
+over the SMC of the sensor's column."""
 STEP_MARGIN = 0.99
 """A compressible step is solved for this fraction of the last stable step: the solve
 needs the step (the equation of state), and a step found too long for the front is solved
@@ -164,6 +185,7 @@ def build_flow_model(case: CavityFlowCase) -> FlowModel:
         return column_bounds(mold, grid, stroke, where="cells", inserts=inserts)
 
     thermal = thermal_from_material(case.material)
+    fibers = fiber_suspension(case)
     solver = FlowSolver(
         spacing=grid.spacing, z_edges=grid.face_coordinates(2), bounds=bounds,
         viscosity=case.material.viscosity, friction=case.friction, thermal=thermal,
@@ -173,15 +195,77 @@ def build_flow_model(case: CavityFlowCase) -> FlowModel:
         viscous_heating=case.material.thermal is not None
         and case.material.thermal.viscous_heating,
         side_friction=case.side_friction, open_sides=mold.open_sides, rtol=case.run.rtol,
+        fibers=fibers,
     )  # fmt: skip
+    mass = case.material.density * volume
+    orientation = None
+    if fibers is not None:
+        A0 = np.broadcast_to(case.fibers.initial_tensor(), (*grid.shape, 3, 3))
+        orientation = orientation_rows(mass, A0)
     state = FlowState(
-        time=0.0, stroke=0.0, smc_volume=volume, mass=case.material.density * volume,
+        time=0.0, stroke=0.0, smc_volume=volume, mass=mass,
         fluid=np.zeros(grid.shape, dtype=bool), temperature=temperature,
         last_step=case.run.max_step,
-        charge=case.material.density * fractions * grid.cell_volume,
+        charge=case.material.density * fractions * grid.cell_volume, orientation=orientation,
     )  # fmt: skip
     state = solver.settle(state)
     return FlowModel(case, mold, grid, solver, state, press, initial_gap)
+
+
+def fiber_suspension(case: CavityFlowCase) -> FiberSuspension | None:
+    """The fibers of the case's ``[fibers]`` with its ``[orientation]`` model (None:
+    the paste alone)."""
+    fibers = case.fibers
+    if fibers is None:
+        return None
+    orientation = case.orientation_model
+    return FiberSuspension(
+        volume_fraction=fibers.volume_fraction, aspect_ratio=fibers.aspect_ratio, xi=fibers.xi,
+        suspension=fibers.suspension, suspension_parameters=dict(fibers.suspension_parameters),
+        shear_number=fibers.shear_number, interaction_coefficient=fibers.interaction_coefficient,
+        model=orientation.model, parameters=orientation.resolved_parameters(),
+        closure=orientation.closure,
+    )  # fmt: skip
+
+
+def _sensor_cells(model: FlowModel) -> list[tuple[int, int]]:
+    """Grid column (i, j) of each sensor."""
+    (x0, y0, _), (dx, dy, _) = model.grid.origin, model.grid.spacing
+    nx, ny, _ = model.grid.shape
+    return [
+        (min(max(int((x - x0) // dx), 0), nx - 1), min(max(int((y - y0) // dy), 0), ny - 1))
+        for x, y in model.case.sensors.positions
+    ]
+
+
+def _orientation_history(model: FlowModel, state: FlowState) -> list[float]:
+    """:data:`ORIENTATION_COLUMNS` and the sensors' :data:`SENSOR_COMPONENTS` of
+    ``state`` (NaN at a sensor whose column holds no SMC)."""
+    rows, mass = state.orientation, state.mass
+    total = max(float(mass.sum()), 1e-300)
+    mean = rows.reshape(6, -1).sum(axis=1) / total  # sym6 order: 11 22 33 23 13 12
+    held = mass > 0
+    A = state.orientation_tensor()[held]
+    smallest = float(np.linalg.eigvalsh(A).min()) if A.size else float("nan")
+    values = [mean[0], mean[1], mean[2], mean[5], smallest]
+    for i, j in _sensor_cells(model):
+        column = float(mass[i, j].sum())
+        if column <= 0:
+            values.extend([float("nan")] * len(SENSOR_COMPONENTS))
+            continue
+        tensor = state.orientation_tensor()[i, j]
+        average = np.einsum("k,kab->ab", mass[i, j], tensor) / column
+        values.extend(float(average[a, b]) for _, a, b in SENSOR_COMPONENTS)
+    return [float(v) for v in values]
+
+
+def _column_orientation(state: FlowState) -> tuple[np.ndarray, np.ndarray]:
+    """Mass-weighted orientation of each column (nx, ny, 3, 3) and where it holds SMC."""
+    column = state.mass.sum(axis=2)
+    A = np.einsum("ijk,ijkab->ijab", state.mass, state.orientation_tensor())
+    held = column > 0
+    return np.divide(A, column[..., None, None], out=np.full(A.shape, np.nan),
+                     where=held[..., None, None]), held  # fmt: skip
 
 
 def _sensor_pressures(model: FlowModel, solution: FlowSolution) -> list[float]:
@@ -193,11 +277,7 @@ def _sensor_pressures(model: FlowModel, solution: FlowSolution) -> list[float]:
     layout = solution.layout
     pressure = np.zeros(layout.shape)
     pressure[layout.fluid] = solution.p
-    (x0, y0, _), (dx, dy, _) = model.grid.origin, model.grid.spacing
-    nx, ny, _ = layout.shape
-    for x, y in model.case.sensors.positions:
-        i = min(max(int((x - x0) // dx), 0), nx - 1)
-        j = min(max(int((y - y0) // dy), 0), ny - 1)
+    for i, j in _sensor_cells(model):
         fluid = layout.fluid[i, j]
         values.append(float(pressure[i, j][fluid].mean()) if np.any(fluid) else 0.0)
     return values
@@ -234,6 +314,8 @@ def _write_fields(
     if fractions is not None and len(fractions) > 1:
         for k, fraction in enumerate(fractions):
             cell_data[f"charge_{k}"] = fraction
+    if state.orientation is not None:
+        cell_data.update(_orientation_fields(model, state))
     path = out / "fields" / f"fields_{index:05d}.vtu"
     write_grid_vtu(
         path, model.grid.origin, model.grid.spacing, model.grid.shape, cell_data,
@@ -250,7 +332,46 @@ def _write_fields(
         out / "plots" / f"fill_{index:05d}.png", model.grid.origin, model.grid.spacing,
         thickness, title=f"{model.case.name}: SMC thickness at t = {state.time:.3f} s",
     )  # fmt: skip
+    if state.orientation is not None:
+        _plot_orientation(model, state, out, index)
     return path
+
+
+def _orientation_fields(model: FlowModel, state: FlowState) -> dict[str, np.ndarray]:
+    """VTU cell data of the fibers: the six components of A, its eigenvalues (descending)
+    and principal direction, and the fiber volume fraction (0 where there is no SMC)."""
+    A = state.orientation_tensor()
+    held = state.mass > 0
+    eigenvalues, directions = principal_orientation(A)
+    data = {f"A_{name}": A[..., a, b] for name, a, b in SENSOR_COMPONENTS}
+    data["A_eigenvalues"] = np.where(held[..., None], eigenvalues, 0.0)
+    data["A_principal_direction"] = np.where(held[..., None], directions[..., :, 0], 0.0)
+    data["fiber_volume_fraction"] = np.where(held, model.case.fibers.volume_fraction, 0.0)
+    return data
+
+
+def _plot_orientation(model: FlowModel, state: FlowState, out: Path, index: int) -> None:
+    """Top view of the thickness-averaged orientation and, with sensors, A through the
+    thickness at each sensor."""
+    grid, name = model.grid, model.case.name
+    A_top, held = _column_orientation(state)
+    plot_orientation_top_view(
+        out / "plots" / f"orientation_{index:05d}.png", grid.origin, grid.spacing, A_top, held,
+        title=f"{name}: fiber orientation at t = {state.time:.3f} s",
+    )  # fmt: skip
+    cells = _sensor_cells(model)
+    if not cells:
+        return
+    A = state.orientation_tensor()
+    columns = np.stack([A[i, j] for i, j in cells])
+    empty = np.stack([state.mass[i, j] <= 0 for i, j in cells])
+    columns[empty] = np.nan
+    z = grid.face_coordinates(2)
+    plot_orientation_through_thickness(
+        out / "plots" / f"orientation_thickness_{index:05d}.png", 0.5 * (z[1:] + z[:-1]),
+        columns, [f"sensor {k + 1}" for k in range(len(cells))],
+        title=f"{name}: orientation through the thickness at t = {state.time:.3f} s",
+    )  # fmt: skip
 
 
 @dataclass
@@ -295,9 +416,13 @@ class FlowRunModel:
         self.model = model
         self.case = model.case
         self.name = model.case.name
-        self.columns = HISTORY_COLUMNS + tuple(
-            f"sensor_{k + 1}_Pa" for k in range(len(model.case.sensors.positions))
-        )
+        sensors = range(len(model.case.sensors.positions))
+        self.columns = HISTORY_COLUMNS + tuple(f"sensor_{k + 1}_Pa" for k in sensors)
+        self.fibers = model.initial.orientation is not None
+        if self.fibers:
+            self.columns += ORIENTATION_COLUMNS + tuple(
+                f"sensor_{k + 1}_A_{name}" for k in sensors for name, _, _ in SENSOR_COMPONENTS
+            )
         self.compressible = model.solver.eos is not None
         self.compliant = model.press.compliance is not None
         self.stops_when_full = not self.compressible and not model.mold.open_sides
@@ -385,6 +510,7 @@ class FlowRunModel:
             float(np.sum(flow.temperature * flow.mass) / max(mass, 1e-300)),
             int(layout.fluid.sum()), solution.picard_iterations, solution.krylov_iterations,
             int(solution.picard_converged), *_sensor_pressures(self.model, solution),
+            *(_orientation_history(self.model, flow) if self.fibers else ()),
         ]  # fmt: skip
 
     def finished(self, state: FlowRunState, record: _Step) -> bool:
@@ -447,6 +573,7 @@ class FlowRunModel:
             "smc_volume": flow.smc_volume, "mass": flow.mass, "fluid": flow.fluid,
             "temperature": flow.temperature,
             **({} if flow.charge is None else {"charge": flow.charge}),
+            **({} if flow.orientation is None else {"orientation": flow.orientation}),
         }  # fmt: skip
         return arrays, scalars
 
@@ -456,6 +583,7 @@ class FlowRunModel:
             mass=a["mass"], fluid=a["fluid"].astype(bool), temperature=a["temperature"],
             last_step=s["last_step"], outflow_volume=s["outflow_volume"],
             outflow_mass=s["outflow_mass"], charge=a.get("charge"),
+            orientation=a.get("orientation"),
         )  # fmt: skip
         press_state = controller_from_scalars(s)
         return FlowRunState(

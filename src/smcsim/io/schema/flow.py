@@ -18,9 +18,11 @@ from smcsim.io.schema.tables import (
     AnyCharge,
     ChargeConfig,
     FrictionConfig,
+    JefferyOrientationConfig,
     MaterialConfig,
     PressConfig,
     SensorsConfig,
+    SuspensionFibersConfig,
     check_reachable_profile,
 )
 from smcsim.rheology.friction import FreeSlip, HydrodynamicFriction, NoSlip
@@ -89,8 +91,16 @@ SideFriction = Annotated[HydrodynamicFriction | FreeSlip | NoSlip, Field(discrim
 class CavityFlowCase(Table):
     """A 3D creeping-flow case (``solver = "flow"``): mold, stacks, inserts resting on
     the lower mold (``[[insert]]``, none by default), material, friction on the mold faces
-    and the side walls, press, grid, run, output and sensors; optional ``[bundles]`` that
-    the flow drives as it runs (:class:`CoupledBundlesConfig`)."""
+    and the side walls, press, grid, run, output and sensors; optional ``[fibers]`` whose
+    orientation the flow carries and evolves with ``[orientation]`` and whose anisotropic
+    viscosity acts in the momentum balance (:class:`SuspensionFibersConfig`; none: the
+    paste alone), and optional ``[bundles]`` that the flow drives as it runs
+    (:class:`CoupledBundlesConfig`)."""
+
+    @property
+    def orientation_model(self) -> JefferyOrientationConfig:
+        """The ``[orientation]`` table, Jeffery with IBOF where the case gives none."""
+        return self.orientation if self.orientation is not None else JefferyOrientationConfig()
 
     name: CaseName = "flow"
     solver: Literal["flow"] = "flow"
@@ -105,6 +115,8 @@ class CavityFlowCase(Table):
     run: CavityRunConfig = Field(default_factory=CavityRunConfig)
     output: CavityOutputConfig = Field(default_factory=CavityOutputConfig)
     sensors: SensorsConfig = Field(default_factory=SensorsConfig)
+    fibers: SuspensionFibersConfig | None = None
+    orientation: JefferyOrientationConfig | None = None
     bundles: CoupledBundlesConfig | None = None
 
     @model_validator(mode="before")
@@ -118,6 +130,8 @@ class CavityFlowCase(Table):
     def _consistent(self) -> CavityFlowCase:
         if self.run.end_time is None and self.run.final_gap is None:
             raise ValueError("run: give end_time or final_gap (or both)")
+        if self.orientation is not None and self.fibers is None:
+            raise ValueError("orientation: the orientation model needs the [fibers] it acts on")
         if isinstance(self.friction, NoSlip):
             raise ValueError("friction: no_slip on the mold faces stops the flow; use "
                              "hydrodynamic with a large coefficient")  # fmt: skip

@@ -34,7 +34,6 @@ from smcsim.io.schema.tables import (
     check_reachable_profile,
 )
 from smcsim.rheology.friction import TransitionFriction
-from smcsim.rheology.suspension import eta2
 
 __all__ = ["RheometerCase", "RheometerGridConfig", "RheometerOutputConfig", "RheometerRunConfig"]
 
@@ -238,14 +237,6 @@ class RheometerCase(Table):
                 "grid.spacing", self.grid.spacing, "fewer than 2 cells over the charge",
                 f"spacing[0] <= {stack.size[0] / 2:.6g} m", "m",
             )  # fmt: skip
-        fibers = self.fibers
-        try:
-            eta2(
-                fibers.suspension, fibers.volume_fraction, fibers.aspect_ratio, 1.0,
-                **fibers.suspension_parameters,
-            )  # fmt: skip
-        except (TypeError, ValueError) as error:
-            raise ValueError(f"fibers: {error}") from None
         if self.run.end_time is None and self.run.final_gap is None:
             raise ValueError("run: give end_time or final_gap (or both)")
         if self.run.final_gap is not None and self.run.final_gap >= self.initial_gap:

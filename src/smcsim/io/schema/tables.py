@@ -36,7 +36,7 @@ from smcsim.orientation.sampling import initial_state
 from smcsim.rheology.eos import LinearEOS, TabulatedEOS
 from smcsim.rheology.friction import FRICTION_LAWS
 from smcsim.rheology.paste import CrossWLFViscosity, NewtonianViscosity
-from smcsim.rheology.suspension import SUSPENSION_MODELS
+from smcsim.rheology.suspension import SUSPENSION_MODELS, eta2
 
 __all__ = [
     "DEFAULT_ORIENTATION",
@@ -167,10 +167,13 @@ class FibersConfig(Table):
 
 
 class SuspensionFibersConfig(FibersConfig):
-    """The fibers in a suspension (the press rheometer): as :class:`FibersConfig`, plus
-    the fiber ``volume_fraction``, the ``suspension`` model of eta2 and its
-    ``suspension_parameters``, the ``shear_number`` and the ``interaction_coefficient``
-    of the anisotropic suspension stress; the initial orientation defaults to
+    """The fibers in a suspension (the press rheometer, the 3D flow): as
+    :class:`FibersConfig`, plus the fiber ``volume_fraction``, the ``suspension`` model of
+    eta2 (Shaqfeh-Fredrickson by default, with the isotropic C = -0.6634 unless
+    ``suspension_parameters`` state another) and its ``suspension_parameters``, the
+    ``shear_number`` and the ``interaction_coefficient`` of the anisotropic suspension
+    stress; the aspect ratio is ``aspect_ratio`` or the fiber (bundle) ``length`` and
+    ``diameter`` in m (rp = length / diameter); the initial orientation defaults to
     ``planar_isotropic`` (a laid-up SMC sheet)."""
 
     moved: ClassVar[dict[str, str]] = {
@@ -180,17 +183,52 @@ class SuspensionFibersConfig(FibersConfig):
     }
 
     volume_fraction: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.0
-    suspension: str = "none"
+    suspension: str = "shaqfeh_fredrickson"
     suspension_parameters: dict[str, float | str] = Field(default_factory=dict)
     shear_number: Annotated[float, Field(ge=0.0)] = 0.0
     interaction_coefficient: Annotated[float, Field(ge=0.0)] = 0.0
     initial_orientation: InitialOrientation = "planar_isotropic"
+    length: PositiveFloat | None = None
+    diameter: PositiveFloat | None = None
 
     @field_validator("suspension")
     @classmethod
     def _known_suspension(cls, value: str) -> str:
         SUSPENSION_MODELS[value]
         return value
+
+    @model_validator(mode="before")
+    @classmethod
+    def _length_and_diameter(cls, data: Any) -> Any:
+        if not isinstance(data, dict) or ("length" not in data and "diameter" not in data):
+            return data
+        if "length" not in data or "diameter" not in data:
+            given = "length" if "length" in data else "diameter"
+            raise ValueError(
+                f"{given} alone: give both length and diameter (rp = length / diameter), "
+                "or aspect_ratio"
+            )
+        if "aspect_ratio" in data:
+            raise ValueError("give aspect_ratio or length and diameter, not both")
+        length, diameter = data["length"], data["diameter"]
+        if (
+            isinstance(length, (int, float))
+            and isinstance(diameter, (int, float))
+            and (diameter > 0)
+        ):
+            return {**data, "aspect_ratio": length / diameter}
+        return data
+
+    @model_validator(mode="after")
+    def _valid_suspension(self) -> SuspensionFibersConfig:
+        try:
+            eta2(
+                self.suspension, self.volume_fraction, self.aspect_ratio, 1.0,
+                **self.suspension_parameters,
+            )  # fmt: skip
+        except TypeError as error:  # an unknown parameter of the suspension model
+            raise ValueError(str(error)) from None
+        return self
 
 
 DEFAULT_ORIENTATION = {"model": "folgar_tucker", "parameters": {"Ci": 0.01}}
