@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from smcsim.flow.fibers import FiberSuspension, orientation_rows
+from smcsim.flow.fibers import FiberSuspension
 from smcsim.flow.linear import FlowSolverError
 from smcsim.flow.solver import FlowSolution, FlowSolver, FlowState
 from smcsim.geometry import (
@@ -47,6 +47,7 @@ from smcsim.io.plots import (
 )
 from smcsim.io.schema import CavityFlowCase
 from smcsim.orientation.principal import principal_orientation
+from smcsim.orientation.sampling import initial_state
 from smcsim.press import ControllerState, Press, PressComplianceError
 from smcsim.simulation._common import (
     COMPRESSIBLE_DAMPING,
@@ -56,6 +57,7 @@ from smcsim.simulation._common import (
     thermal_from_material,
 )
 from smcsim.simulation.loop import Simulation, SimulationError, SimulationResult
+from smcsim.tensors import to_sym6
 
 __all__ = ["FlowModel", "FlowRunError", "build_flow_model", "run_flow_case"]
 
@@ -200,8 +202,7 @@ def build_flow_model(case: CavityFlowCase) -> FlowModel:
     mass = case.material.density * volume
     orientation = None
     if fibers is not None:
-        A0 = np.broadcast_to(case.fibers.initial_tensor(), (*grid.shape, 3, 3))
-        orientation = orientation_rows(mass, A0)
+        orientation = _initial_orientation(case, fractions, grid.cell_volume)
     state = FlowState(
         time=0.0, stroke=0.0, smc_volume=volume, mass=mass,
         fluid=np.zeros(grid.shape, dtype=bool), temperature=temperature,
@@ -226,6 +227,18 @@ def fiber_suspension(case: CavityFlowCase) -> FiberSuspension | None:
         model=orientation.model, parameters=orientation.resolved_parameters(),
         closure=orientation.closure,
     )  # fmt: skip
+
+
+def _initial_orientation(case: CavityFlowCase, fractions: np.ndarray, cell_volume: float):
+    """Orientation rows ``m A`` (6, nx, ny, nz) kg of the stacks: each stack's
+    ``initial_orientation`` (default: ``fibers.initial_orientation``) weighted by its mass
+    in each cell (``fractions`` (n_stacks, nx, ny, nz) of the cell volume)."""
+    tensors = np.stack([
+        initial_state(stack.initial_orientation or case.fibers.initial_orientation)
+        for stack in case.charge
+    ])  # fmt: skip
+    mass = case.material.density * cell_volume * fractions
+    return np.moveaxis(to_sym6(np.einsum("s...,sij->...ij", mass, tensors)), -1, 0)
 
 
 def _sensor_cells(model: FlowModel) -> list[tuple[int, int]]:

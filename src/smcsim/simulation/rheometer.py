@@ -108,7 +108,9 @@ def build_rheometer_setup(case: RheometerCase) -> RheometerSetup:
         suspension_parameters=dict(fibers.suspension_parameters),
         shear_number=fibers.shear_number,
         interaction_coefficient=fibers.interaction_coefficient,
-        initial_orientation=initial_state(fibers.initial_orientation),
+        initial_orientation=initial_state(
+            case.stack.initial_orientation or fibers.initial_orientation
+        ),
         orientation_model=None if orientation.model == "none" else orientation.model,
         closure=orientation.closure,
         orientation_parameters=dict(orientation.parameters),

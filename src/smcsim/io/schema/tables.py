@@ -208,16 +208,19 @@ class SuspensionFibersConfig(FibersConfig):
                 f"{given} alone: give both length and diameter (rp = length / diameter), "
                 "or aspect_ratio"
             )
-        if "aspect_ratio" in data:
-            raise ValueError("give aspect_ratio or length and diameter, not both")
         length, diameter = data["length"], data["diameter"]
-        if (
-            isinstance(length, (int, float))
-            and isinstance(diameter, (int, float))
-            and (diameter > 0)
+        if not (isinstance(length, (int, float)) and isinstance(diameter, (int, float))) or (
+            diameter <= 0
         ):
-            return {**data, "aspect_ratio": length / diameter}
-        return data
+            return data  # the fields' own checks name the bad value
+        ratio = length / diameter
+        given = data.get("aspect_ratio")
+        if given is not None and not math.isclose(given, ratio, rel_tol=1e-12):
+            raise ValueError(
+                f"aspect_ratio = {given!r} differs from length / diameter = {ratio!r}: give "
+                "aspect_ratio or length and diameter"
+            )
+        return {**data, "aspect_ratio": ratio}
 
     @model_validator(mode="after")
     def _valid_suspension(self) -> SuspensionFibersConfig:
@@ -326,7 +329,9 @@ class ChargeConfig(Table):
     """A rectangular stack of SMC (``kind = "box"``, the default): lower corner
     ``origin`` and ``size`` (length, width, thickness) in m, ``temperature`` K;
     ``draped = true`` lays it on the lower mold (``origin[2]`` its distance above the
-    lower mold, ``size[2]`` its thickness; for curved molds)."""
+    lower mold, ``size[2]`` its thickness; for curved molds); ``initial_orientation`` the
+    fiber orientation of this stack (a named state or a 3 x 3 tensor; default: the
+    ``[fibers]`` table's)."""
 
     moved: ClassVar[dict[str, str]] = {"length": "size[0]", "thickness": "size[2]"}
 
@@ -335,6 +340,7 @@ class ChargeConfig(Table):
     size: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.05, 0.05, 0.005)
     temperature: PositiveFloat = 298.15
     draped: bool = False
+    initial_orientation: InitialOrientation | None = None
 
     def build(self) -> Stack:
         """The stack of the geometry layer."""
@@ -346,7 +352,8 @@ class ChargeConfig(Table):
 class PolygonChargeConfig(Table):
     """A stack whose footprint is a polygon in the plane (``kind = "polygon"``):
     ``vertices`` [[x, y], ...] in m (either orientation, not self-crossing), lower
-    ``z`` and ``thickness`` in m, ``temperature`` K, ``draped`` as for a box."""
+    ``z`` and ``thickness`` in m, ``temperature`` K, ``draped`` and
+    ``initial_orientation`` as for a box."""
 
     kind: Literal["polygon"]
     vertices: Annotated[list[tuple[float, float]], Field(min_length=3)]
@@ -354,6 +361,7 @@ class PolygonChargeConfig(Table):
     thickness: PositiveFloat = 0.005
     temperature: PositiveFloat = 298.15
     draped: bool = False
+    initial_orientation: InitialOrientation | None = None
 
     @model_validator(mode="after")
     def _valid_outline(self) -> PolygonChargeConfig:

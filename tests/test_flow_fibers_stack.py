@@ -1,0 +1,99 @@
+"""Anisotropic flow of a stack with unidirectional fibers (thesis 5.2.2, Tables 5.1, 5.2:
+the built-in case ``ud_stack`` beside the isotropic ``square_stack``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from smcsim.io.schema import load_case
+from smcsim.simulation.flow import build_flow_model, run_flow_case
+
+COARSE = {"grid.spacing": [4.0e-3, 4.0e-3, 2.5e-3]}
+"""ud_stack on a 20 x 20 x 6 grid (a few seconds a run)."""
+
+
+def spread(model, state) -> tuple[float, float]:
+    """Standard deviations (m) of the SMC mass about its centre along x and y."""
+    grid = model.grid
+    x = grid.origin[0] + (np.arange(grid.shape[0]) + 0.5) * grid.spacing[0]
+    y = grid.origin[1] + (np.arange(grid.shape[1]) + 0.5) * grid.spacing[1]
+    column = state.mass.sum(axis=2)
+    total = column.sum()
+    mx = (column.sum(axis=1) * x).sum() / total
+    my = (column.sum(axis=0) * y).sum() / total
+    sx = np.sqrt((column.sum(axis=1) * (x - mx) ** 2).sum() / total)
+    sy = np.sqrt((column.sum(axis=0) * (y - my) ** 2).sum() / total)
+    return float(sx), float(sy)
+
+
+def final_state(name, **overrides):
+    """Model and state at the final gap of ``name`` (steps as ``smcsim run`` takes them)."""
+    from smcsim.simulation.flow import FlowRunModel
+
+    model = build_flow_model(load_case(name, COARSE | overrides))
+    run = FlowRunModel(model)
+    state = run.initial_state()
+    while True:
+        step = run.prepare(state, np.inf)
+        if run.finished(state, step):
+            return model, state.flow
+        state = run.advance(state, step)
+
+
+def test_stack_spreads_across_its_fibers_and_the_mirror_case_mirrors_it():
+    """Fibers along x at 2.5 %: the stack spreads more along y than along x (the fibers
+    resist stretching along themselves); the same case with the fibers along y gives the
+    x-y mirror image of the SMC mass to solver tolerance; the isotropic paste stack
+    (square_stack on the same grid) spreads equally."""
+    model_x, along_x = final_state("ud_stack")
+    model_y, along_y = final_state("ud_stack", **{"fibers.initial_orientation": "unidirectional_y"})
+    model_i, isotropic = final_state("square_stack")
+    sx, sy = spread(model_x, along_x)
+    assert sy > 1.3 * sx
+    mirrored = along_y.mass.transpose(1, 0, 2)
+    assert np.abs(mirrored - along_x.mass).max() < 1e-6 * along_x.mass.max()
+    ix, iy = spread(model_i, isotropic)
+    assert ix == pytest.approx(iy, rel=1e-6)
+    assert sx < ix < sy
+
+
+def test_more_fibers_more_anisotropy():
+    """0.25 % against 2.5 % fibers along x: the spread ratio sigma_y / sigma_x is above 1
+    in both and larger with more fibers (thesis Tables 5.1, 5.2)."""
+    ratios = []
+    for fraction in (0.0025, 0.025):
+        model, state = final_state("ud_stack", **{"fibers.volume_fraction": fraction})
+        sx, sy = spread(model, state)
+        ratios.append(sy / sx)
+    assert 1.0 < ratios[0] < ratios[1]
+
+
+def test_each_stack_takes_its_own_initial_orientation():
+    """Two stacks, one with fibers along x (its own ``initial_orientation``), one with the
+    ``[fibers]`` table's planar isotropic state: each cell starts with its stack's A."""
+    case = load_case("ud_stack", COARSE)
+    data = case.model_dump()
+    data["fibers"]["initial_orientation"] = "planar_isotropic"
+    data["charge"] = [
+        {"origin": [0.008, 0.028, 0.0], "size": [0.024, 0.024, 0.015],
+         "initial_orientation": "unidirectional_x"},
+        {"origin": [0.048, 0.028, 0.0], "size": [0.024, 0.024, 0.015]},
+    ]  # fmt: skip
+    from smcsim.io.schema import parse_case
+
+    model = build_flow_model(parse_case(data))
+    A = model.initial.orientation_tensor()
+    np.testing.assert_allclose(A[3, 8, 2], np.diag([1.0, 0.0, 0.0]), atol=1e-12)
+    np.testing.assert_allclose(A[14, 8, 2], np.diag([0.5, 0.5, 0.0]), atol=1e-12)
+
+
+@pytest.mark.slow
+def test_ud_stack_force_at_two_grid_resolutions(tmp_path):
+    """The built-in ud_stack (2.5 x 2.5 x 1.5 mm) and the same at 1.25 x 1.25 x 1.5 mm:
+    the maximum force differs by less than 3 %."""
+    coarse = run_flow_case(load_case("ud_stack"), tmp_path / "coarse")
+    fine = run_flow_case(
+        load_case("ud_stack", {"grid.spacing": [1.25e-3, 1.25e-3, 1.5e-3]}), tmp_path / "fine"
+    )
+    assert coarse.column("force_N").max() == pytest.approx(fine.column("force_N").max(), rel=0.03)
