@@ -47,7 +47,7 @@ def test_stack_spreads_across_its_fibers_and_the_mirror_case_mirrors_it():
     x-y mirror image of the SMC mass to solver tolerance; the isotropic paste stack
     (square_stack on the same grid) spreads equally."""
     model_x, along_x = final_state("ud_stack")
-    model_y, along_y = final_state("ud_stack", **{"fibers.initial_orientation": "unidirectional_y"})
+    _, along_y = final_state("ud_stack", **{"fibers.initial_orientation": "unidirectional_y"})
     model_i, isotropic = final_state("square_stack")
     sx, sy = spread(model_x, along_x)
     assert sy > 1.3 * sx
