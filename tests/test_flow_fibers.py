@@ -32,13 +32,20 @@ def random_orientation(shape, rng):
     return np.einsum("...k,...ki,...kj->...ij", w, p, p)
 
 
-def test_transport_conserves_mass_times_orientation_and_keeps_a_valid_tensor():
+@pytest.mark.parametrize(
+    "name, overrides",
+    [
+        ("linear_compression_3d_fibers", COARSE),
+        ("ud_stack", {"grid.spacing": [4.0e-3, 4.0e-3, 2.5e-3]}),
+    ],
+)
+def test_transport_conserves_mass_times_orientation_and_keeps_a_valid_tensor(name, overrides):
     """A random orientation per cell, carried without its source (``model = "none"``)
     through eight steps of the closing mold (transport, hand-over of closing cells and
     overflow passes): the sum of m A is conserved to 1e-10 of its value, every cell with
     SMC keeps tr A = 1 to 1e-12, and no eigenvalue falls below the initial field's
     smallest (a mass-weighted mean of tensors is a convex combination)."""
-    model = coarse_model(**{"orientation.model": "none"})
+    model = build_flow_model(load_case(name, overrides | {"orientation.model": "none"}))
     solver, state = model.solver, model.initial
     rng = np.random.default_rng(3)
     A0 = random_orientation(state.mass.shape, rng)
@@ -54,7 +61,7 @@ def test_transport_conserves_mass_times_orientation_and_keeps_a_valid_tensor():
         A = state.orientation_tensor()[state.mass > 0]
         np.testing.assert_allclose(np.trace(A, axis1=1, axis2=2), 1.0, atol=1e-12)
         assert np.linalg.eigvalsh(A).min() >= lowest - 1e-12
-    assert model.gap(state.stroke) < 0.005 - 5 * 0.05 * SPEED  # the mold closed meanwhile
+    assert state.stroke > 5 * 0.05 * SPEED  # the mold closed meanwhile
 
 
 def test_plug_flow_orientation_equals_evolve_with_the_same_velocity_gradient():
@@ -140,7 +147,16 @@ def test_fibers_stiffen_the_charge_and_the_run_writes_the_orientation(tmp_path):
     A_xx = result.column("mean_A_xx")
     assert A_xx[0] == pytest.approx(0.5) and A_xx[-1] > 0.55
     assert np.all(np.diff(A_xx) > -1e-9)
-    assert result.column("min_eigenvalue_A").min() > -1e-3
+    # no lower than IBOF itself goes in the same planar elongation to the same strain
+    strain = np.log(0.005 / result.column("gap_m")[-1])
+    times = np.linspace(0.0, strain, 50)
+    homogeneous = evolve(
+        np.diag([0.5, 0.5, 0.0]), np.diag([1.0, 0.0, -1.0]), times, model="jeffery",
+        xi=load_case("linear_compression_3d_fibers").fibers.xi,
+    )  # fmt: skip
+    lowest = np.linalg.eigvalsh(homogeneous).min()
+    assert lowest < 0  # the closure's own drift
+    assert result.column("min_eigenvalue_A").min() >= lowest - 1e-8  # measured -3.72e-5, -3.76e-5
     assert result.column("sensor_1_A_xx")[-1] > 0.55
     files = sorted((tmp_path / "fibers" / "fields").glob("*.vtu"))
     mesh = meshio.read(files[-1])
