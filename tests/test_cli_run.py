@@ -81,8 +81,9 @@ def test_templates_name_every_allowed_value():
     folder = resources.files("smcsim.cases").joinpath("templates")
     text = {solver: folder.joinpath(f"{solver}.toml").read_text("utf-8") for solver in SOLVERS}
     choices = {
-        "flow": [*FRICTION_LAWS, "newtonian", "cross_wlf", "linear", "table", "flat_channel",
-                 "flat_box", "ribbed_plate", "dome"],
+        "flow": [*FRICTION_LAWS, *SUSPENSION_MODELS, *MODELS, *CLOSURES, *INITIAL_STATES,
+                 "newtonian", "cross_wlf", "linear", "table", "flat_channel", "flat_box",
+                 "ribbed_plate", "dome"],
         "rheometer": [*FRICTION_LAWS, *SUSPENSION_MODELS, *MODELS, *CLOSURES, *INITIAL_STATES,
                       "newtonian", "cross_wlf"],
         "orientation": [*FLOWS, *MODELS, *CLOSURES, *INITIAL_STATES, "cox", "zhang"],
