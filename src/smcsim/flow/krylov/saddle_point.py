@@ -56,8 +56,8 @@ def solve(
     maxiter: int = 500,
     initial: np.ndarray | None = None,
     preconditioner: Preconditioner | None = None,
-    schur: str = "columns",
-    velocity: str = "columns",
+    schur: str | None = None,
+    velocity: str | None = None,
 ):
     """Solve the saddle-point system; returns ``(u, p, report, preconditioner)``.
 
@@ -65,8 +65,9 @@ def solve(
     relative residual of the diagonally scaled system; ``initial`` a guess
     ``concatenate([u, p])`` (warm start); ``preconditioner`` one returned by an earlier
     call, reused when the active set is the same; ``schur`` the pressure Schur
-    approximation of a new preconditioner (``"columns"`` or ``"full"``), ``velocity``
-    its velocity part (``"columns"`` or ``"amg"``, see
+    approximation of a new preconditioner (``"columns"``, ``"full"`` or ``"bfbt"``),
+    ``velocity`` its velocity part (``"columns"``, ``"amg"`` or ``"coupled"``); ``None``
+    picks by the system (columns for the paste, coupled and BFBT with fibers, see
     :mod:`smcsim.flow.krylov.preconditioner`). Raises
     :class:`FlowSolverError` when the Krylov solve does not reach ``rtol`` in
     ``maxiter`` iterations.

@@ -1,0 +1,165 @@
+"""The preconditioner of the 3D momentum solve with fibers (smcsim.flow.krylov.coupled):
+it converges where the per-component column method does not, to the direct solution,
+and the paste keeps the column method."""
+
+import numpy as np
+import pytest
+
+from smcsim.flow.krylov import (
+    ColumnTwoLevel,
+    CoupledAMG,
+    FlowSolverError,
+    build_preconditioner,
+    default_choice,
+    near_null_space,
+    solve,
+)
+from smcsim.flow.layout import Layout
+from smcsim.flow.stokes import assemble, fiber_viscosity_matrix
+from smcsim.orientation import closure
+from smcsim.rheology.suspension import viscosity_tensor
+
+ETA = 1.0e5
+SPACING = (1.25e-3, 1.25e-3, 0.25e-3)
+
+
+def channel(nx=12, ny=12, nz=4, air=3):
+    """A fluid block of nx x ny x nz cells with ``air`` empty columns ahead of its front."""
+    fluid = np.zeros((nx + air, ny, nz), dtype=bool)
+    fluid[:nx] = True
+    dz = SPACING[2]
+    shape = (nx + air, ny)
+    return Layout.build(
+        SPACING, np.arange(nz + 1) * dz, np.zeros(shape), np.full(shape, nz * dz), fluid
+    )
+
+
+def random_planar(shape, seed=0):
+    """A random planar orientation tensor per cell (eigenvalue 0.5 - 0.95 along a random
+    in-plane direction), (..., 3, 3)."""
+    rng = np.random.default_rng(seed)
+    phi = rng.uniform(0.0, np.pi, shape)
+    a = rng.uniform(0.5, 0.95, shape)
+    c, s = np.cos(phi), np.sin(phi)
+    A = np.zeros((*shape, 3, 3))
+    A[..., 0, 0] = a * c * c + (1 - a) * s * s
+    A[..., 1, 1] = a * s * s + (1 - a) * c * c
+    A[..., 0, 1] = A[..., 1, 0] = (2 * a - 1) * c * s
+    return A
+
+
+def system(layout, fraction, slip=3e6):
+    """The channel with Navier mold walls ``slip`` N s/m^3 and, for ``fraction`` > 0, the
+    fiber viscosity of a random planar orientation (Shaqfeh-Fredrickson, IBOF)."""
+    fiber = None
+    if fraction > 0:
+        A = random_planar(layout.shape)
+        V = viscosity_tensor(
+            A, closure("ibof")(A), viscosity=ETA, volume_fraction=fraction,
+            aspect_ratio=72.9, suspension="shaqfeh_fredrickson",
+        )  # fmt: skip
+        fiber = fiber_viscosity_matrix(V, np.full(layout.shape, ETA))
+    return assemble(
+        layout, np.full(layout.shape, ETA), wall_speed=1.667e-3, slip_top=slip,
+        slip_bottom=slip, fiber_viscosity=fiber,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def fibers():
+    return system(channel(), 0.25)
+
+
+def relative(a, b):
+    return float(np.abs(a - b).max() / np.abs(b).max())
+
+
+def test_fibers_take_the_coupled_preconditioner(fibers):
+    assert default_choice(fibers) == ("bfbt", "coupled")
+    preconditioner = build_preconditioner(fibers)
+    assert len(preconditioner.velocity) == 1
+    assert isinstance(preconditioner.velocity[0], CoupledAMG)
+    assert preconditioner.velocity_slices[0] == slice(0, fibers.A.shape[0])
+
+
+def test_coupled_converges_where_columns_fail(fibers):
+    """25 % random planar fibers on 12 x 12 x 4 cells: the default converges in far fewer
+    iterations than a cap at which today's column method is still far off."""
+    u, p, report, _ = solve(fibers, rtol=1e-8, maxiter=80)
+    assert report.iterations <= 42  # 36 measured; 48 with S~ = L^-1 (no middle factor)
+    with pytest.raises(FlowSolverError):
+        solve(fibers, rtol=1e-8, maxiter=200, schur="columns", velocity="columns")
+    u_direct, p_direct, _, _ = solve(fibers, method="direct")
+    assert relative(u, u_direct) < 1e-6
+    assert relative(p, p_direct) < 1e-6
+
+
+def test_coupled_velocity_with_the_column_schur_converges(fibers):
+    """The coupled velocity part also serves the column Schur approximation."""
+    u, _, _, _ = solve(fibers, rtol=1e-8, maxiter=400, schur="columns", velocity="coupled")
+    u_direct, _, _, _ = solve(fibers, method="direct")
+    assert relative(u, u_direct) < 1e-6
+
+
+def test_near_null_space_is_rigid_motion():
+    """Columns 0 - 2 are the unit translations of u, v and w; column 3 the in-plane
+    rotation, which has no in-plane shear rate on any edge (its mirror u = y - y0,
+    v = x - x0 has 2 everywhere)."""
+    free = system(channel(), 0.0, slip=0.0)
+    B = near_null_space(free)
+    edges = np.cumsum((0, *free.layout.velocity_count))
+    assert B.shape == (free.A.shape[0], 4)
+    for c in range(3):
+        expected = np.zeros(free.A.shape[0])
+        expected[edges[c] : edges[c + 1]] = 1.0
+        assert np.array_equal(B[:, c], expected)
+    rotation = B[:, 3]
+    shear = rotation.copy()
+    shear[: edges[1]] *= -1.0
+    in_plane = free.kind == 0
+    assert np.abs(free.E @ rotation)[in_plane].max() < 1e-12
+    assert np.allclose((free.E @ shear)[in_plane], 2.0)
+
+
+def test_paste_keeps_the_column_method():
+    paste = system(channel(), 0.0)
+    assert paste.collocated is None
+    assert default_choice(paste) == ("columns", "columns")
+    preconditioner = build_preconditioner(paste)
+    assert len(preconditioner.velocity) == 3
+    assert all(isinstance(block, ColumnTwoLevel) for block in preconditioner.velocity)
+    u, p, report, _ = solve(paste, rtol=1e-9)
+    u_columns, p_columns, report_columns, _ = solve(
+        paste, rtol=1e-9, schur="columns", velocity="columns"
+    )
+    assert report.iterations == report_columns.iterations
+    assert np.array_equal(u, u_columns)
+    assert np.array_equal(p, p_columns)
+
+
+def test_unknown_choice_is_refused(fibers):
+    with pytest.raises(ValueError, match="velocity"):
+        build_preconditioner(fibers, velocity="nope")
+    with pytest.raises(ValueError, match="schur"):
+        build_preconditioner(fibers, schur="nope")
+
+
+def test_compressible_fibers_match_the_direct_solve():
+    """A compressible SMC (pressure block C = V / (K dt)) with 25 % fibers: the BFBT part
+    carries C in both factors and the solve still reaches the direct solution."""
+    layout = channel()
+    A = random_planar(layout.shape)
+    V = viscosity_tensor(
+        A, closure("ibof")(A), viscosity=ETA, volume_fraction=0.25, aspect_ratio=72.9,
+        suspension="shaqfeh_fredrickson",
+    )  # fmt: skip
+    compressible = assemble(
+        layout, np.full(layout.shape, ETA), wall_speed=1.667e-3, slip_top=3e6,
+        slip_bottom=3e6, fiber_viscosity=fiber_viscosity_matrix(V, np.full(layout.shape, ETA)),
+        compressibility=layout.volume / (1e6 * 1e-2), eos_pressure=np.zeros(layout.shape),
+    )  # fmt: skip
+    u, p, report, _ = solve(compressible, rtol=1e-9, maxiter=80)
+    assert report.iterations <= 40  # the column method takes about 200 here
+    u_direct, p_direct, _, _ = solve(compressible, method="direct")
+    assert relative(u, u_direct) < 1e-6
+    assert relative(p, p_direct) < 1e-6
