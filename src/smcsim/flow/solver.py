@@ -37,6 +37,7 @@ from smcsim.flow.momentum import (
     picard_solve,
     secant_slip,
 )
+from smcsim.flow.orientation_transport import limited_orientation
 from smcsim.flow.stokes import StokesSystem
 from smcsim.flow.transport import (
     FILL_TOLERANCE,
@@ -48,7 +49,10 @@ from smcsim.rheology.eos import LinearEOS, TabulatedEOS
 from smcsim.rheology.friction import FreeSlip, FrictionLaw, solver_law
 from smcsim.rheology.thermal import ThermalProperties
 
-__all__ = ["FILL_TOLERANCE", "FlowSolution", "FlowSolver", "FlowState"]
+__all__ = ["FILL_TOLERANCE", "ORIENTATION_TRANSPORTS", "FlowSolution", "FlowSolver", "FlowState"]
+
+ORIENTATION_TRANSPORTS = ("first_order", "second_order")
+"""How the orientation rows are carried: donor cell, or limited second-order face values."""
 
 
 @dataclass(frozen=True)
@@ -191,7 +195,9 @@ class FlowSolver:
     ``relaxed = False``, :func:`smcsim.rheology.friction.solver_law`, as in the 1D model);
     ``open_sides`` outlet sides of the grid; ``fibers`` the fiber suspension whose
     orientation the state carries (:mod:`smcsim.flow.fibers`: its viscosity tensor enters
-    every solve and its orientation evolves every step); ``rtol``/``method`` of the linear
+    every solve and its orientation evolves every step) and ``orientation_transport`` how it
+    is carried (``"first_order"``: donor cell, as the mass; ``"second_order"``: limited
+    face values, :mod:`smcsim.flow.orientation_transport`); ``rtol``/``method`` of the linear
     solve; the Picard iterations (at most ``picard_iterations``) end once the viscosity
     at the new shear rates is within ``10 picard_tolerance`` of the one used and, for a
     nonlinear friction law, the velocities changed by less than ``picard_tolerance``
@@ -219,6 +225,7 @@ class FlowSolver:
         picard_iterations: int = 40,
         body_force: np.ndarray | None = None,
         fibers: FiberSuspension | None = None,
+        orientation_transport: str = "first_order",
     ) -> None:
         self.spacing = tuple(float(s) for s in spacing)
         self.z_edges = np.asarray(z_edges, dtype=float)
@@ -245,6 +252,8 @@ class FlowSolver:
         self.picard_iterations = picard_iterations
         self.body_force = body_force
         self.fibers = fibers
+        validate.one_of("orientation_transport", orientation_transport, ORIENTATION_TRANSPORTS)
+        self.orientation_transport = orientation_transport
         self._warm = WarmStart()  # the last solve's preconditioner and fields
         self._relative: tuple | None = None  # (orientation rows, their fiber viscosity)
 
@@ -369,6 +378,10 @@ class FlowSolver:
         volume, extras, lost, inflows = donor_cell_step(
             solution.layout, state.smc_volume, state.extensive(), solution.u, dt, self.cell_area
         )
+        if state.orientation is not None and self.orientation_transport == "second_order":
+            extras[-6:] = limited_orientation(
+                extras[-6:], extras[0], state.orientation, state.mass, state.smc_volume, inflows
+            )
         if self.viscous_heating and self.thermal is not None:
             extras[1] += dt * self.reference_density * viscous_heat(solution, self.thermal)
         stroke = state.stroke + speed * dt

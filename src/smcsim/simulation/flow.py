@@ -197,7 +197,7 @@ def build_flow_model(case: CavityFlowCase) -> FlowModel:
         viscous_heating=case.material.thermal is not None
         and case.material.thermal.viscous_heating,
         side_friction=case.side_friction, open_sides=mold.open_sides, rtol=case.run.rtol,
-        fibers=fibers,
+        fibers=fibers, orientation_transport=case.run.orientation_transport,
     )  # fmt: skip
     mass = case.material.density * volume
     orientation = None

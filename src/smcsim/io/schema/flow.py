@@ -62,7 +62,10 @@ class InsertConfig(Table):
 
 class CavityRunConfig(Table):
     """End of the run (``end_time`` s and/or ``final_gap`` m; ``max_steps``), the front
-    step fraction, the largest time step (s) and the linear solver tolerance."""
+    step fraction, the largest time step (s), the linear solver tolerance and, with
+    fibers, how their orientation is carried (``orientation_transport``: ``first_order``,
+    donor cell as the mass, or ``second_order``, limited face values that keep a knit line
+    sharper)."""
 
     moved: ClassVar[dict[str, str]] = {
         "output_interval": "output.interval",
@@ -75,6 +78,7 @@ class CavityRunConfig(Table):
     max_step: PositiveFloat = 0.1
     rtol: Annotated[float, Field(gt=0.0, lt=1e-2)] = 1.0e-8
     max_steps: Annotated[int, Field(ge=1)] = 100_000
+    orientation_transport: Literal["first_order", "second_order"] = "first_order"
 
 
 class CavityOutputConfig(Table):
