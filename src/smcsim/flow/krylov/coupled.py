@@ -44,7 +44,8 @@ __all__ = [
 
 COUPLED_SWEEPS = 2
 """Symmetric Gauss-Seidel sweeps before and after the coarse correction of
-:class:`CoupledAMG` on every level (one sweep: about 20 % more GMRES iterations)."""
+:class:`CoupledAMG` on every level (one sweep costs more GMRES iterations than it saves;
+see bench/fiber_preconditioner.py)."""
 COUPLED_MAX_COARSE = 500
 """Largest coarsest level of :class:`CoupledAMG` (pyamg's dense pseudo-inverse)."""
 
