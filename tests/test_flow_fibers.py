@@ -103,7 +103,10 @@ def test_constant_orientation_gives_the_fiber_term_of_eq_4_49():
     every step, and the force follows eq. 4.49 within the front's sawtooth of this coarse
     grid (a front column joins the solve only when full: measured -7.3 % ... +3.3 %, within
     dx / X = 8 %, as for the paste)."""
-    overrides = COARSE | {"orientation.model": "none", "material.compressible": False}
+    overrides = COARSE | {
+        "orientation.model": "none", "material.compressible": False,
+        "fibers.interaction_coefficient": 0.0,  # eq. 4.49 has no fiber-fiber term
+    }  # fmt: skip
     fibers = build_flow_model(load_case("linear_compression_3d_fibers", overrides))
     paste = build_flow_model(
         load_case("linear_compression_3d", COARSE | {"material.compressible": False})
