@@ -23,7 +23,10 @@ final residual where it stops short), the setup and the solve seconds. Candidate
 - ``columns / coupled``: :class:`smcsim.flow.krylov.CoupledAMG` (smoothed aggregation on
   the whole velocity block with the plate's rigid motions) with the column Schur part;
 - ``bfbt / columns``: the column velocity part with the scaled BFBT Schur part;
-- ``bfbt / coupled``: the default with fibers.
+- ``bfbt / coupled``: the default with fibers (the V-cycle on ``A`` without its couplings
+  below COUPLED_DROP of the diagonal scale);
+- ``bfbt / coupled-whole``: the same V-cycle on the whole ``A`` (the default before the
+  weak couplings were dropped; the reference for COUPLED_DROP).
 
 How to read it
 --------------
@@ -62,6 +65,7 @@ from smcsim.flow.krylov import (
     solve,
 )
 from smcsim.flow.krylov.columns import velocity_columns
+from smcsim.flow.krylov.coupled import CoupledAMG, bfbt_schur, near_null_space
 from smcsim.flow.krylov.preconditioner import active_set_signature
 from smcsim.flow.krylov.schur import column_schur, pressure_block
 from smcsim.flow.layout import Layout
@@ -88,6 +92,7 @@ CANDIDATES = (
     ("columns", "coupled"),
     ("bfbt", "columns"),
     ("bfbt", "coupled"),
+    ("bfbt", "coupled-whole"),
 )
 
 
@@ -202,11 +207,25 @@ def column_modes_preconditioner(system) -> Preconditioner:
     )  # fmt: skip
 
 
+def coupled_whole_preconditioner(system) -> Preconditioner:
+    """BFBT and :class:`CoupledAMG` on the whole velocity block (no weak couplings dropped)."""
+    return Preconditioner(
+        signature=active_set_signature(system),
+        velocity=[CoupledAMG(system.A, near_null_space(system))],
+        velocity_slices=[slice(0, system.A.shape[0])],
+        pressure=bfbt_schur(system),
+        viscous=np.zeros(system.B.shape[0]),
+    )
+
+
 def run_candidate(system, schur: str, velocity: str, maxiter: int) -> dict:
     preconditioner, setup = None, 0.0
-    if velocity == "column-modes":
+    if velocity in ("column-modes", "coupled-whole"):
         start = time.perf_counter()
-        preconditioner = column_modes_preconditioner(system)
+        if velocity == "column-modes":
+            preconditioner = column_modes_preconditioner(system)
+        else:
+            preconditioner = coupled_whole_preconditioner(system)
         setup = time.perf_counter() - start
     try:
         _, _, report, _ = solve(

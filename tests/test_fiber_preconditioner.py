@@ -14,6 +14,7 @@ from smcsim.flow.krylov import (
     near_null_space,
     solve,
 )
+from smcsim.flow.krylov.coupled import COUPLED_DROP, drop_weak
 from smcsim.flow.layout import Layout
 from smcsim.flow.stokes import assemble, fiber_viscosity_matrix
 from smcsim.orientation import closure
@@ -86,7 +87,9 @@ def test_coupled_converges_where_columns_fail(fibers):
     """25 % random planar fibers on 12 x 12 x 4 cells: the default converges in far fewer
     iterations than a cap at which today's column method is still far off."""
     u, p, report, _ = solve(fibers, rtol=1e-8, maxiter=80)
-    assert report.iterations <= 42  # 36 measured; 48 with S~ = L^-1 (no middle factor)
+    assert (
+        report.iterations <= 42
+    )  # 33 measured (36 with the weak couplings in the cycle, 48 with S~ = L^-1)
     with pytest.raises(FlowSolverError):
         solve(fibers, rtol=1e-8, maxiter=200, schur="columns", velocity="columns")
     u_direct, p_direct, _, _ = solve(fibers, method="direct")
@@ -99,6 +102,22 @@ def test_coupled_velocity_with_the_column_schur_converges(fibers):
     u, _, _, _ = solve(fibers, rtol=1e-8, maxiter=400, schur="columns", velocity="coupled")
     u_direct, _, _, _ = solve(fibers, method="direct")
     assert relative(u, u_direct) < 1e-6
+
+
+def test_the_coupled_cycle_drops_only_weak_couplings(fibers):
+    """The matrix the coupled V-cycle smooths: every entry of ``A`` at or above COUPLED_DROP
+    of ``sqrt(a_ii a_jj)`` and the whole diagonal kept exactly, the rest gone, symmetric."""
+    A = fibers.A.tocsr()
+    kept = drop_weak(A, COUPLED_DROP)
+    scale = np.sqrt(A.diagonal())
+    dense, sparse = A.toarray(), kept.toarray()
+    strong = np.abs(dense) >= COUPLED_DROP * np.outer(scale, scale)
+    np.fill_diagonal(strong, True)
+    assert np.array_equal(sparse[strong], dense[strong])
+    assert not sparse[~strong].any()
+    assert np.array_equal(sparse, sparse.T) == np.array_equal(dense, dense.T)
+    assert 0.3 * A.nnz < kept.nnz < 0.8 * A.nnz  # the fiber stencil's many weak entries
+    assert drop_weak(A, 0.0).nnz == A.nnz
 
 
 def test_near_null_space_is_rigid_motion():

@@ -35,6 +35,7 @@ from smcsim.flow.krylov.schur import pressure_block
 from smcsim.flow.stokes import StokesSystem
 
 __all__ = [
+    "COUPLED_DROP",
     "COUPLED_MAX_COARSE",
     "COUPLED_SWEEPS",
     "CoupledAMG",
@@ -48,6 +49,17 @@ COUPLED_SWEEPS = 2
 see bench/fiber_preconditioner.py)."""
 COUPLED_MAX_COARSE = 500
 """Largest coarsest level of :class:`CoupledAMG` (pyamg's dense pseudo-inverse)."""
+COUPLED_DROP = 1.0e-3
+"""Off-diagonal entries ``|a_ij| < COUPLED_DROP sqrt(a_ii a_jj)`` are left out of the
+matrix that :class:`CoupledAMG` smooths and aggregates (:func:`drop_weak`); GMRES keeps
+the whole ``A``. The fiber stencil holds about 59 entries per velocity row, half of them
+below 1e-3 of the diagonal scale (the mixed and the interpolated edge terms of small
+orientation components); without them a Gauss-Seidel sweep costs half, and the
+aggregation (strength threshold 0) no longer joins unknowns through negligible couplings.
+Measured in bench/fiber_preconditioner.py (64 x 64 x 8 cells, 25 %): random A 69 -> 53
+iterations and 25.9 -> 12.3 s; planar isotropic 84 -> 92 iterations, 28.8 -> 19.5 s.
+Adding the dropped magnitudes to the diagonal (which keeps the matrix above ``A``) took
+68 iterations on the random field, and a threshold of 1e-2 did not converge in 400."""
 
 
 def near_null_space(system: StokesSystem) -> np.ndarray:
@@ -80,6 +92,7 @@ def near_null_space(system: StokesSystem) -> np.ndarray:
 class CoupledAMG:
     """One smoothed-aggregation V-cycle on the whole velocity block ``A`` (n_u, n_u),
     symmetric positive (semi)definite; ``M(b)`` approximates ``A^-1 b``, (n_u,) in and out.
+    :func:`coupled_velocity` passes ``A`` without its weak couplings (:func:`drop_weak`).
 
     pyamg's ``smoothed_aggregation_solver`` with the near-null space ``Bnull`` (n_u, k)
     (:func:`near_null_space`), symmetric strength of connection with threshold 0 (every
@@ -114,9 +127,29 @@ class CoupledAMG:
         return np.asarray(self._solve(b)).ravel()
 
 
+def drop_weak(A: sp.spmatrix, threshold: float) -> sp.csr_matrix:
+    """``A`` (n, n) without its off-diagonal entries ``|a_ij| < threshold
+    sqrt(|a_ii a_jj|)`` (CSR; symmetric when ``A`` is, the diagonal kept as it is);
+    ``threshold = 0`` returns ``A`` as CSR."""
+    A = sp.csr_matrix(A, dtype=np.float64)
+    if threshold <= 0:
+        return A
+    scale = np.sqrt(np.abs(A.diagonal()))
+    entries = A.tocoo()
+    keep = (entries.row == entries.col) | (
+        np.abs(entries.data) >= threshold * scale[entries.row] * scale[entries.col]
+    )
+    kept = sp.csr_matrix(
+        (entries.data[keep], (entries.row[keep], entries.col[keep])), shape=A.shape
+    )
+    kept.sort_indices()
+    return kept
+
+
 def coupled_velocity(system: StokesSystem) -> CoupledAMG:
-    """:class:`CoupledAMG` of ``system.A`` with the plate's rigid motions."""
-    return CoupledAMG(system.A, near_null_space(system))
+    """:class:`CoupledAMG` of ``system.A`` without its weak couplings
+    (:func:`drop_weak` with COUPLED_DROP) and the plate's rigid motions."""
+    return CoupledAMG(drop_weak(system.A, COUPLED_DROP), near_null_space(system))
 
 
 def bfbt_schur(system: StokesSystem):
