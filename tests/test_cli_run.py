@@ -508,3 +508,26 @@ def test_case_warnings_print_one_line_each(monkeypatch, capsys):
     assert common._load("jeffery_orbit").name == "jeffery_orbit"
     lines = capsys.readouterr().err.strip().splitlines()
     assert lines == ["warning: stack[0].length = 0.08 m: every bundle is cut"]
+
+
+def test_set_takes_toml_arrays_as_single_values(tmp_path):
+    """`--set KEY=[a, b, c]` is one value (a list), however many commas it holds; arrays
+    separated by commas are a sweep; a broken array is a one-line error. A flow case runs
+    with a grid spacing given this way."""
+    from smcsim.cli.sweep import _parse_sweep
+
+    assert _parse_sweep(["grid.spacing=[4e-3, 4e-3, 1e-3]"]) == {
+        "grid.spacing": [[4e-3, 4e-3, 1e-3]]
+    }
+    assert _parse_sweep(["grid.spacing=[1, 2],[3, 4]", "a=1,b"]) == {
+        "grid.spacing": [[1, 2], [3, 4]], "a": [1.0, "b"]
+    }  # fmt: skip
+    out = tmp_path / "coarse"
+    result = invoke("run", "square_stack", "--out", out, "--set", "run.end_time=0.05",
+                    "--set", "grid.spacing=[5e-3, 5e-3, 2.5e-3]")  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert json.loads((out / "summary.json").read_text())["grid_spacing_m"] == [5e-3, 5e-3, 2.5e-3]
+    assert_one_line_error(
+        invoke("run", "square_stack", "--out", out, "--set", "grid.spacing=[5e-3, 5e-3"),
+        "not a TOML array",
+    )

@@ -4,6 +4,7 @@ combinations and the run labels that name the varied settings."""
 from __future__ import annotations
 
 import itertools
+import tomllib
 
 from smcsim.cli.common import _fail
 
@@ -21,10 +22,33 @@ def _parse_parameters(items: list[str]) -> dict[str, float]:
     return parameters
 
 
-def _sweep_values(text: str) -> list[float | str]:
-    values: list[float | str] = []
-    for item in text.split(","):
+def _split_top_level(text: str) -> list[str]:
+    """``text`` split at the commas outside square brackets (``[1, 2],[3, 4]`` -> two)."""
+    items, depth, start = [], 0, 0
+    for position, char in enumerate(text):
+        if char == "[":
+            depth += 1
+        elif char == "]":
+            depth -= 1
+        elif char == "," and depth == 0:
+            items.append(text[start:position])
+            start = position + 1
+    items.append(text[start:])
+    return items
+
+
+def _sweep_values(text: str) -> list[float | str | list]:
+    """The values of one ``--set KEY=V1,V2`` option: numbers, words, and TOML arrays in
+    square brackets (``[4e-3, 4e-3, 1e-3]``: one value, however many commas it holds)."""
+    values: list[float | str | list] = []
+    for item in _split_top_level(text):
         item = item.strip()
+        if item.startswith("["):
+            try:
+                values.append(tomllib.loads(f"value = {item}")["value"])
+            except tomllib.TOMLDecodeError:
+                _fail(f"--set value {item!r}: not a TOML array (expected e.g. [4e-3, 4e-3, 1e-3])")
+            continue
         try:
             values.append(float(item))
         except ValueError:
