@@ -203,7 +203,10 @@ def test_invalid_toml_and_missing_file(tmp_path):
         load_case(path)
     with pytest.raises(CaseError, match="does not exist"):
         load_case(tmp_path / "missing.toml")
-    with pytest.raises(CaseError, match="built-in cases: bundle_shear, dome_split, jeffery_orbit"):
+    with pytest.raises(
+        CaseError,
+        match="built-in cases: bundle_shear, dome_split, dome_split_fibers, jeffery_orbit",
+    ):
         load_case("no_such_case")
 
 

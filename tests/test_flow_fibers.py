@@ -37,12 +37,16 @@ def random_orientation(shape, rng):
     [
         ("linear_compression_3d_fibers", COARSE),
         ("ud_stack", {"grid.spacing": [4.0e-3, 4.0e-3, 2.5e-3]}),
+        ("dome_split_fibers", {"grid.spacing": [4e-3, 4e-3, 1e-3]}),
+        ("press_rheometer_50_3d_fibers", {}),
     ],
 )
 def test_transport_conserves_mass_times_orientation_and_keeps_a_valid_tensor(name, overrides):
     """A random orientation per cell, carried without its source (``model = "none"``)
     through eight steps of the closing mold (transport, hand-over of closing cells and
-    overflow passes): the sum of m A is conserved to 1e-10 of its value, every cell with
+    overflow passes; steps of 0.05 s or the stable step of a run, whichever is shorter:
+    a longer one carries more SMC out of a cell than it holds, and the donor cell is no
+    longer a convex combination): the sum of m A is conserved to 1e-10 of its value, every cell with
     SMC keeps tr A = 1 to 1e-12, and no eigenvalue falls below the initial field's
     smallest (a mass-weighted mean of tensors is a convex combination)."""
     model = build_flow_model(load_case(name, overrides | {"orientation.model": "none"}))
@@ -55,13 +59,14 @@ def test_transport_conserves_mass_times_orientation_and_keeps_a_valid_tensor(nam
     total = state.orientation.reshape(6, -1).sum(axis=1)
     for _ in range(8):
         solution = solver.solve(state, SPEED, 0.05)
-        state = solver.advance(state, solution, 0.05, SPEED)
+        dt = min(0.05, solver.stable_step(solution, SPEED, model.case.run.front_fraction))
+        state = solver.advance(state, solution, dt, SPEED)
         now = state.orientation.reshape(6, -1).sum(axis=1)
         np.testing.assert_allclose(now, total, rtol=1e-10, atol=1e-10 * np.abs(total).max())
         A = state.orientation_tensor()[state.mass > 0]
         np.testing.assert_allclose(np.trace(A, axis1=1, axis2=2), 1.0, atol=1e-12)
         assert np.linalg.eigvalsh(A).min() >= lowest - 1e-12
-    assert state.stroke > 5 * 0.05 * SPEED  # the mold closed meanwhile
+    assert state.stroke > 4 * SPEED * dt  # the mold closed meanwhile
 
 
 def test_plug_flow_orientation_equals_evolve_with_the_same_velocity_gradient():

@@ -6,7 +6,9 @@
 * :mod:`~smcsim.analysis.mapping`: fiber volume fraction (5.45), orientation tensors (5.46)
   and fiber length per cell, fiber-matrix separation regions;
 * :mod:`~smcsim.analysis.bundle_stats`: bundle displacement, global orientation tensor,
-  contacts per segment.
+  contacts per segment;
+* :mod:`~smcsim.analysis.surface_frame`: orientation tensors in the tangent-normal frame
+  of a curved mold surface (a knit line on a dome read along and across it).
 
 All lengths in m, areas in m^2, volumes in m^3.
 """
@@ -34,6 +36,12 @@ from smcsim.analysis.mesh_clipping import (
     cell_volumes,
     clip_segments_to_cells,
 )
+from smcsim.analysis.surface_frame import (
+    column_mean,
+    frame_components,
+    lower_surface,
+    surface_frame,
+)
 
 __all__ = [
     "CELL_TYPES",
@@ -46,8 +54,11 @@ __all__ = [
     "cell_volumes",
     "clip_segments_to_cells",
     "clip_segments_to_grid",
+    "column_mean",
     "contacts_per_segment_summary",
+    "frame_components",
     "global_orientation",
+    "lower_surface",
     "map_bundles",
     "map_to_grid",
     "map_to_mesh",
@@ -55,4 +66,5 @@ __all__ = [
     "node_displacement",
     "segment_curvature",
     "separation_regions",
+    "surface_frame",
 ]
