@@ -1,5 +1,6 @@
 """The per-solver and figure commands: ``orientation`` (with ``--compare`` variants),
-``demo``, ``rheology``, ``rheometer``, ``bundles`` and ``patch``."""
+``demo``, ``rheology``, ``rheometer``, ``bundles`` and ``patch``; ``fit`` (characterization,
+thesis 7.1) and :func:`new_fit`, the ``fit-KIND`` templates of ``new``."""
 
 from __future__ import annotations
 
@@ -227,3 +228,77 @@ def patch(
     A sweep (the case's sweep table and --set) writes one folder per run, OUT/run_1,
     OUT/run_2, ... (smcsim run, patch cases only)."""
     _execute(case, out, sets=set_, command="patch")
+
+
+# -- smcsim fit KIND DATA --config FIT.toml --out DIR (characterization, thesis 7.1) ----------
+
+#: ``smcsim new`` names of the fit templates: name -> (kind, data file of the example).
+FIT_TEMPLATES = {
+    f"fit-{kind}": (kind, f"{kind}.csv") for kind in ("heat", "viscosity", "compaction")
+}
+
+
+def fit(
+    kind: Annotated[str, typer.Argument(help="heat | viscosity | compaction")],
+    data: Annotated[Path, typer.Argument(help="CSV file, header 'name [unit]' per column.")],
+    config: Annotated[Path, typer.Option(help="FIT.toml: what was measured, what to fit.")],
+    out: Annotated[Path, typer.Option(help="Results folder.")] = Path("results/fit"),
+) -> None:
+    """Fit a material model to measurements: fit.json, material.toml, plots/.
+
+    heat (thesis 7.1.1): conductivity and gap conductance; viscosity (7.1.2): Cross-WLF;
+    compaction (7.1.3): the equation of state as a table. smcsim new fit-KIND writes a
+    config and example data to start from."""
+    from smcsim.characterization import KINDS, ConfigError, DataError, run_fit
+
+    if kind not in KINDS:
+        _fail(f"KIND = {kind!r}: unknown kind (expected one of {', '.join(KINDS)})")
+    _check_out(out)
+    try:
+        result, _ = run_fit(kind, data, config, out)
+    except (ConfigError, DataError) as error:
+        _fail(str(error))
+    r = result.result
+    for line in r.warnings():
+        errors.print(escape(f"warning: {line}"), highlight=False, soft_wrap=True)
+    table = Table(
+        title=f"smcsim fit {kind}: {r.points} points, residual norm {r.residual_norm:.4g}"
+    )
+    for column in ("parameter", "value", "standard error", "unit"):
+        table.add_column(column, justify="left" if column == "parameter" else "right")
+    for name in r.fitted:
+        table.add_row(
+            name, f"{r.values[name]:.6g}", f"{r.standard_errors[name]:.3g}", r.units.get(name, "")
+        )
+    console.print(table)
+    console.print(
+        f"results written to [bold]{escape(str(out))}[/] (fit.json, material.toml, plots/)"
+    )
+
+
+def new_fit(name: str, out: Path) -> None:
+    """Write the template ``fit-KIND.toml`` and its example data ``KIND.csv`` into ``out``
+    for ``name`` = ``fit-heat``, ``fit-viscosity`` or ``fit-compaction`` (what ``smcsim new
+    fit-KIND`` writes); an existing file is a one-line error."""
+    from importlib import resources
+
+    if name not in FIT_TEMPLATES:
+        _fail(f"{name!r}: unknown fit template (expected one of {', '.join(FIT_TEMPLATES)})")
+    kind, data = FIT_TEMPLATES[name]
+    folder = resources.files("smcsim.characterization").joinpath("templates")
+    targets = [_check_out(out) / f"{name}.toml", out / data]
+    for target in targets:
+        if target.exists():
+            _fail(f"{target}: exists (expected a new file; remove it or choose another --out)")
+    out.mkdir(parents=True, exist_ok=True)
+    for target, source in zip(targets, (f"{name}.toml", data), strict=True):
+        try:
+            with open(target, "x", encoding="utf-8") as stream:
+                stream.write(folder.joinpath(source).read_text("utf-8"))
+        except OSError as error:
+            _fail(f"{target}: {error.strerror or error} (expected a folder this user may write)")
+    console.print(
+        f"wrote [bold]{escape(str(targets[0]))}[/] and [bold]{escape(str(targets[1]))}[/] "
+        f"({kind} fit): smcsim fit {kind} {escape(str(targets[1]))} --config "
+        f"{escape(str(targets[0]))} --out results/{name}"
+    )
