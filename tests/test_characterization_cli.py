@@ -14,14 +14,11 @@ from typer.testing import CliRunner
 
 from smcsim.characterization import ConfigError, DataError, load_config, read_table, run_fit
 from smcsim.characterization.data import parse_unit
-from smcsim.cli import commands
+from smcsim.cli import app, commands
 from smcsim.io.schema.tables import MaterialConfig
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "characterization"
 
-app = typer.Typer()
-app.callback()(lambda: None)  # a group, so that the command is named as in smcsim fit
-app.command("fit")(commands.fit)
 runner = CliRunner()
 
 
@@ -227,6 +224,21 @@ def test_fit_command_errors_are_one_line_with_exit_code_2(tmp_path):
     result = runner.invoke(app, ["fit", "friction", str(data), "--config", "x.toml"])
     assert result.exit_code == 2
     assert "unknown kind" in result.output
+
+
+def test_smcsim_new_fit_and_fit_run_from_the_command_line(tmp_path):
+    """`smcsim new fit-heat --out DIR` writes the template and its data; `smcsim fit heat`
+    on them writes fit.json, material.toml and the plot; `--help` lists `fit`."""
+    result = runner.invoke(app, ["new", "fit-heat", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "fit-heat.toml").exists() and (tmp_path / "heat.csv").exists()
+    out = tmp_path / "res"
+    result = runner.invoke(app, ["fit", "heat", str(tmp_path / "heat.csv"), "--config",
+                                 str(tmp_path / "fit-heat.toml"), "--out", str(out)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert json.loads((out / "fit.json").read_text())["kind"] == "heat"
+    assert (out / "material.toml").exists() and (out / "plots" / "heat.png").stat().st_size > 0
+    assert "fit" in runner.invoke(app, ["--help"]).output
 
 
 @pytest.mark.parametrize("kind", ["heat", "viscosity", "compaction"])

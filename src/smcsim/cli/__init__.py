@@ -2,7 +2,8 @@
 
 ``smcsim run CASE`` runs any case (built-in name or TOML file) with the solver its
 ``solver`` key names; ``check`` validates a case and prints it resolved; ``cases`` lists
-the built-in cases; ``new`` writes a commented case file to start from. Every error is
+the built-in cases; ``new`` writes a commented case file (or, ``new fit-KIND``, a fit
+configuration) to start from; ``fit`` fits material models to measurements. Every error is
 one line on stderr with exit code 2; Ctrl-C stops a run with exit code 130.
 
 Modules: ``common`` (consoles, one-line errors, case loading, the results-folder check),
@@ -52,7 +53,7 @@ def _root(
 
 for _command in (
     run.run, run.check, run.cases, run.new, commands.orientation, commands.demo,
-    commands.rheology, commands.rheometer, commands.bundles, commands.patch,
+    commands.rheology, commands.rheometer, commands.bundles, commands.patch, commands.fit,
 ):  # fmt: skip
     app.command()(_command)
 del _command

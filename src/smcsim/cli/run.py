@@ -222,7 +222,14 @@ def new(
 ) -> None:
     """Write CASE_NAME.toml, a commented case file of the chosen solver to start from.
 
-    A small valid case whose comments name every table, the units and allowed values."""
+    A small valid case whose comments name every table, the units and allowed values.
+    ``smcsim new fit-heat`` (``fit-viscosity``, ``fit-compaction``) writes a commented fit
+    configuration and its example data set instead (``smcsim fit``)."""
+    from smcsim.cli.commands import FIT_TEMPLATES, new_fit
+
+    if case_name in FIT_TEMPLATES:
+        new_fit(case_name, out)
+        return
     name = case_name.removesuffix(".toml")
     if not _CASE_NAME.match(name):
         _fail(f"CASE_NAME = {case_name!r}: not a case name (expected letters, digits, _ . -)")
