@@ -271,13 +271,12 @@ def test_standard_errors_equal_the_closed_form_of_a_linear_model():
 
 
 def _press_1d(eos: TabulatedEOS, viscosity: float):
-    """The full-coverage stack in the 1D model closing at 1 mm/s to the strain -0.3 (the
-    stack 1e-6 shorter than the mold: the 1D model stops at a stack that fills it at
-    t = 0)."""
+    """The full-coverage stack (as long as the mold: the 1D model starts it filled) in the
+    1D model closing at 1 mm/s to the strain -0.3."""
     setup = RheometerSetup(
         mold_length=LENGTH,
         width=WIDTH,
-        stack_length=LENGTH * (1.0 - 1e-6),
+        stack_length=LENGTH,
         initial_gap=H0,
         press=Press(profile=PressProfile(gaps=(1e-4, H0), speeds=(1e-3, 1e-3))),
         viscosity=NewtonianViscosity(viscosity=viscosity),

@@ -53,3 +53,23 @@ def test_compressible_fill_ends_at_the_mold_length_and_conserves_mass():
     mean_density = mass / (WIDTH * gap * MOLD_LENGTH)
     assert mean_density == pytest.approx(1900.0 * H0 * X0 / (gap * MOLD_LENGTH), rel=1e-12)
     assert mean_density > 1900.0 * 1.05
+
+
+def test_a_stack_covering_the_mold_starts_filled():
+    """A compaction run (the stack as long as the mold, K = 1.9e8 Pa): the charge is filled
+    from t = 0 (fill time 0, the front at the mold end to rounding in every step), and its
+    force equals that of a stack 1e-6 of the mold length shorter (which fills in its
+    first step) from the third step on within 1e-4 plus twice the force of its smaller
+    compaction, K 1e-6 L B (the shorter stack is less compressed by a strain of 1e-6). Before, the fill-step search of the
+    first step began with a zero bracket and the run stopped ("did not converge ... step
+    of 0 s")."""
+    eos = LinearEOS(bulk_modulus=1.9e8)
+    full = simulate_setup(stack_length=MOLD_LENGTH, final_gap=H0 * 0.9, eos=eos)
+    assert full.summary["fill_time_s"] == 0.0
+    np.testing.assert_allclose(full.column("front_m"), MOLD_LENGTH, rtol=1e-13, atol=0)
+    nearly = simulate_setup(stack_length=MOLD_LENGTH * (1 - 1e-6), final_gap=H0 * 0.9, eos=eos)
+    gap = full.column("gap_m")[3:]
+    reference = np.interp(gap[::-1], nearly.column("gap_m")[::-1], nearly.column("force_N")[::-1])
+    offset = 2 * 1.9e8 * 1e-6 * MOLD_LENGTH * WIDTH
+    np.testing.assert_allclose(full.column("force_N")[3:], reference[::-1], rtol=1e-4, atol=offset)
+    assert full.column("force_N")[-1] > 0.0

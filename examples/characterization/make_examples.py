@@ -67,17 +67,13 @@ def compaction_run(
     speed: float = 1e-3,
     time_step: float = 0.01,
 ):
-    """``(time s, gap m, force N)`` of the full-coverage stack pressed with the 1D model.
-
-    The stack is 1e-6 of the mold length shorter than the mold: a stack that fills the
-    mold at t = 0 stops the 1D model in its first step (the fill-step search starts at
-    a zero bracket; 1e-7 failed as well at a 0.01 s step), so the first step closes that
-    gap (the strain changes by 1e-6)."""
+    """``(time s, gap m, force N)`` of the full-coverage stack (as long as the mold: the
+    1D model starts it filled) pressed with the 1D model."""
     length, width = AREA
     setup = RheometerSetup(
         mold_length=length,
         width=width,
-        stack_length=length * (1.0 - 1e-6),
+        stack_length=length,
         initial_gap=initial_gap,
         press=Press(profile=PressProfile(gaps=(1e-4, initial_gap), speeds=(speed, speed))),
         viscosity=NewtonianViscosity(viscosity=viscosity),

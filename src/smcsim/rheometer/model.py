@@ -478,8 +478,11 @@ class RheometerStepper:
         self.columns = HISTORY_COLUMNS + self.sensor_columns
 
     def initial_state(self) -> RheometerState:
-        """The charge at rest at t = 0 and the press speed of the first step."""
+        """The charge at rest at t = 0 and the press speed of the first step. A stack that
+        covers the whole mold (a compaction run) starts filled: its end node stays at the
+        mold end from the first step on."""
         s, n = self.setup, self.setup.cells
+        covered = s.stack_length >= s.mold_length * (1.0 - 1e-12)
         orientation = np.asarray(s.initial_orientation, dtype=float)
         speed, press = s.press.commanded_speed(
             s.initial_gap, 0.0, s.time_step, s.press.initial_state()
@@ -493,12 +496,12 @@ class RheometerStepper:
             velocity=np.zeros(n + 1),
             orientation=np.broadcast_to(orientation, (n, 3, 3)).copy(),
             force=0.0,
-            filled=False,
+            filled=covered,
             fourier_number=0.0,
         )
         return RheometerState(
             charge=charge, press=press, true_speed=speed, sigma_zz=np.zeros(n),
-            lengths=np.zeros(n), pressure=np.zeros(n),
+            lengths=np.zeros(n), pressure=np.zeros(n), fill_time=0.0 if covered else None,
         )  # fmt: skip
 
     def finished(self, state: RheometerState) -> bool:
