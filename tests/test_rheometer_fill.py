@@ -60,9 +60,9 @@ def test_a_stack_covering_the_mold_starts_filled():
     from t = 0 (fill time 0, the front at the mold end to rounding in every step), and its
     force equals that of a stack 1e-6 of the mold length shorter (which fills in its
     first step) from the third step on within 1e-4 plus twice the force of its smaller
-    compaction, K 1e-6 L B (the shorter stack is less compressed by a strain of 1e-6). Before, the fill-step search of the
-    first step began with a zero bracket and the run stopped ("did not converge ... step
-    of 0 s")."""
+    compaction, K 1e-6 L B (the shorter stack is less compressed by a strain of 1e-6).
+    Before, the fill-step search of the first step began with a zero bracket and the run
+    stopped ("did not converge ... step of 0 s")."""
     eos = LinearEOS(bulk_modulus=1.9e8)
     full = simulate_setup(stack_length=MOLD_LENGTH, final_gap=H0 * 0.9, eos=eos)
     assert full.summary["fill_time_s"] == 0.0
