@@ -2,11 +2,11 @@
 
     python examples/characterization/make_examples.py
 
-writes ``heat.csv``, ``viscosity.csv`` and ``compaction.csv`` next to this script and copies
-them with the configs ``fit-KIND.toml`` into the package's templates (``smcsim new
-fit-KIND`` writes them out). The data
-are synthetic: the forward model with the "true" parameters below plus Gaussian noise
-with the stated level and seed, so a fit of them must find the true values within its
+writes ``heat.csv``, ``viscosity.csv``, ``compaction.csv`` and ``friction.csv`` next to
+this script and copies them with the configs ``fit-KIND.toml`` into the package's
+templates (``smcsim new fit-KIND`` writes them out). The data are synthetic: the forward
+model with the "true" parameters below plus Gaussian noise with the stated level and
+seed, so a fit of them must find the true values within its
 standard errors. The true values are illustrative smcsim choices, not the thesis's
 (its fitted values are lost).
 
@@ -24,6 +24,12 @@ standard errors. The true values are illustrative smcsim choices, not the thesis
   -0.3, Newtonian paste 1e4 Pa s, true equation of state the table
   ``p = 0.5 MPa (exp(-de / 0.1) - 1)`` at the strains -0.35, -0.3, ..., 0; force noise
   0.5 % of the maximum force (seed 3), the gap exact.
+* friction (7.1.4): the 1D press model of the press rheometer (800 mm x 450 mm mold,
+  ten sensors P1 ... P10 of thesis Fig. 7.6) at 75 % coverage, a stack of 3.3333 mm
+  closing at 1 mm/s to 2.6 mm (before the mold fills), Newtonian paste 1e4 Pa s, linear
+  equation of state of 190 MPa, true friction hydrodynamic lambda = 3 MN s/m^3; 20 cells,
+  0.02 s steps, rows every 0.02 s; noise 1 % of the maximum force and of the largest
+  sensor pressure (seed 4).
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from smcsim.characterization.friction import RunData, run_model, run_setup
 from smcsim.characterization.heat import sensor_temperatures
 from smcsim.press import Press, PressProfile
 from smcsim.rheology.eos import TabulatedEOS
@@ -50,6 +57,16 @@ VISCOSITY_NOISE = 0.05
 COMPACTION_STRAINS = np.linspace(-0.35, 0.0, 8)
 COMPACTION_NOISE = 0.005
 AREA = (0.8, 0.45)
+FRICTION_TRUE = {
+    "coefficient": 3.0e6,
+    "sticking_stress": 0.0,
+    "exponent": 1.0,
+    "transition_speed": 1e-3,
+    "viscosity": 1e4,
+    "bulk_modulus": 1.9e8,
+}
+FRICTION_SENSORS = (0.032, 0.146, 0.248, 0.35, 0.45, 0.552, 0.604, 0.654, 0.709, 0.764)
+FRICTION_NOISE = 0.01
 
 
 def compaction_true_eos() -> TabulatedEOS:
@@ -136,19 +153,56 @@ def write_compaction(folder: Path) -> None:
     (folder / "compaction.csv").write_text("\n".join(lines) + "\n")
 
 
+def friction_run(values: dict[str, float], *, cells: int = 20, time_step: float = 0.02):
+    """``(time s, gap m, force N, pressures Pa (n, 10))`` of the 75 % press rheometer run."""
+    initial_gap, final_gap, speed = 3.3333e-3, 2.6e-3, 1e-3
+    time = np.arange(0.0, (initial_gap - final_gap) / speed + 1e-9, 0.02)
+    gap = initial_gap - speed * time
+    run = RunData(1, 0.75, initial_gap, time, gap, np.zeros_like(time), np.zeros((time.size, 0)))
+    setup = run_setup(
+        run,
+        values,
+        law="hydrodynamic",
+        length=AREA[0],
+        width=AREA[1],
+        sensors=FRICTION_SENSORS,
+        cells=cells,
+        time_step=time_step,
+    )
+    force, pressures = run_model(setup, time)
+    return time, gap, force, pressures
+
+
+def write_friction(folder: Path) -> None:
+    rng = np.random.default_rng(4)
+    time, gap, force, pressures = friction_run(FRICTION_TRUE)
+    force = force + FRICTION_NOISE * force.max() * rng.normal(size=force.shape)
+    pressures = pressures + FRICTION_NOISE * pressures.max() * rng.normal(size=pressures.shape)
+    header = "run [-],time [s],gap [mm],force [kN]," + ",".join(
+        f"P{k + 1} [bar]" for k in range(len(FRICTION_SENSORS))
+    )
+    rows = [
+        f"1,{t:.3f},{h * 1e3:.6f},{f / 1e3:.3f}," + ",".join(f"{v / 1e5:.4f}" for v in p)
+        for t, h, f, p in zip(time, gap, force, pressures, strict=True)
+    ]
+    (folder / "friction.csv").write_text(header + "\n" + "\n".join(rows) + "\n")
+
+
 def main() -> None:
-    for write in (write_heat, write_viscosity, write_compaction):
+    for write in (write_heat, write_viscosity, write_compaction, write_friction):
         write(HERE)
     for name in (
         "heat.csv",
         "viscosity.csv",
         "compaction.csv",
+        "friction.csv",
         "fit-heat.toml",
         "fit-viscosity.toml",
         "fit-compaction.toml",
+        "fit-friction.toml",
     ):
         shutil.copyfile(HERE / name, TEMPLATES / name)
-    print(f"wrote heat.csv, viscosity.csv, compaction.csv to {HERE} and {TEMPLATES}")
+    print(f"wrote heat.csv, viscosity.csv, compaction.csv, friction.csv to {HERE} and {TEMPLATES}")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,9 @@
 * ``viscosity`` (7.1.2): Cross-WLF to plate-plate data at several temperatures, the
   normalized least-squares error per temperature (:mod:`.viscosity`);
 * ``compaction`` (7.1.3): the equation of state as a monotone table ``p(de)`` from force
-  and gap of a full-coverage compaction run (:mod:`.compaction`).
+  and gap of a full-coverage compaction run (:mod:`.compaction`);
+* ``friction`` (7.1.4): the mold friction law from force, gap and sensor pressures of press
+  rheometer runs with the 1D model, and the parametric study (:mod:`.friction`).
 
 Modules: :mod:`.data` (CSV with units -> SI, one-line errors naming column and row),
 :mod:`.config` (FIT.toml per kind), :mod:`.fitting` (``least_squares`` with bounds, robust
@@ -25,11 +27,14 @@ from smcsim.characterization.data import DataError, read_table
 __all__ = ["KINDS", "ConfigError", "DataError", "fit_kind", "run_fit"]
 
 KINDS = ("heat", "viscosity", "compaction")
+#: Kinds that fit (:func:`fit_kind`) but are not yet registered with ``smcsim fit``.
+UNREGISTERED_KINDS = ("friction",)
 
 
 def fit_kind(kind: str, table, config):
-    """The fit of ``kind`` (one of :data:`KINDS`) to a read ``table`` with a validated
-    ``config``: a ``HeatFit``, ``ViscosityFit`` or ``CompactionFit``."""
+    """The fit of ``kind`` (one of :data:`KINDS` or :data:`UNREGISTERED_KINDS`) to a read
+    ``table`` with a validated ``config``: a ``HeatFit``, ``ViscosityFit``,
+    ``CompactionFit`` or ``FrictionFit``."""
     if kind == "heat":
         from smcsim.characterization.heat import fit_heat
 
@@ -42,6 +47,10 @@ def fit_kind(kind: str, table, config):
         from smcsim.characterization.compaction import fit_compaction
 
         return fit_compaction(table, config)
+    if kind == "friction":
+        from smcsim.characterization.friction import fit_friction
+
+        return fit_friction(table, config)
     raise ConfigError(f"KIND = {kind!r}: unknown kind (expected one of {', '.join(KINDS)})")
 
 

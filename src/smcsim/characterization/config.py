@@ -23,6 +23,7 @@ __all__ = [
     "CompactionConfig",
     "ConfigError",
     "FitOptions",
+    "FrictionConfig",
     "HeatConfig",
     "ParameterConfig",
     "ViscosityConfig",
@@ -224,14 +225,145 @@ class CompactionConfig(_Strict):
     fit: FitOptions = Field(default_factory=FitOptions)
 
 
-CONFIGS = {"heat": HeatConfig, "viscosity": ViscosityConfig, "compaction": CompactionConfig}
+# -- friction (thesis 7.1.4) -------------------------------------------------------------------
+
+
+class FrictionColumns(_Strict):
+    """Names of the data columns: ``run`` (the run number of each row; None or a column
+    the data lack: one run), time, gap and force."""
+
+    run: str | None = "run"
+    time: str = "time"
+    gap: str = "gap"
+    force: str = "force"
+
+
+class FrictionMold(_Strict):
+    """The press rheometer's plaque mold: ``length`` and ``width`` (m)."""
+
+    length: Positive
+    width: Positive
+
+
+class FrictionRun(_Strict):
+    """One press rheometer run: its number ``run`` in the data's run column, the
+    ``coverage`` (stack length / mold length, in (0, 1]) and the stack thickness
+    ``initial_gap`` h0 (m; omitted: the gap of the run's first row)."""
+
+    run: int = 1
+    coverage: Annotated[float, Field(gt=0.0, le=1.0)]
+    initial_gap: Positive | None = None
+
+
+class FrictionSetup(_Strict):
+    """The 1D model of each run (:func:`smcsim.rheometer.model.simulate`): ``density``
+    (kg/m^3), ``cells``, ``time_step`` (s), the ``form`` of the transition law
+    (``blend`` or ``monotone``), ``diff_step`` (the relative step of the finite-difference
+    Jacobian)."""
+
+    density: Positive = 1900.0
+    cells: Annotated[int, Field(ge=2, le=2000)] = 20
+    time_step: Positive = 0.02
+    form: Literal["blend", "monotone"] = "blend"
+    diff_step: Annotated[float, Field(gt=0.0, lt=0.1)] = 1e-4
+
+
+class FrictionWeights(_Strict):
+    """The residuals are divided by these (their measurement noise): ``force`` (N) and
+    ``pressure`` (Pa, the sensor pressures)."""
+
+    force: Positive = 1e4
+    pressure: Positive = 1e5
+
+
+class FrictionParameters(_Strict):
+    """Friction (:mod:`smcsim.rheology.friction`): ``coefficient`` lambda (Pa s/m, used by
+    ``hydrodynamic`` and ``transition``), ``sticking_stress`` tau0 (Pa, ``constant`` and
+    ``transition``), ``exponent`` m and ``transition_speed`` v_t (m/s, ``transition``);
+    the SMC's own behaviour: the Newtonian paste ``viscosity`` (Pa s) and the
+    ``bulk_modulus`` of the linear equation of state (Pa). Parameters the law does not use
+    are not fitted."""
+
+    coefficient: ParameterConfig = _parameter(2.0e6, 1e3, 1e9)
+    sticking_stress: ParameterConfig = _parameter(1.0e5, 0.0, 1e7)
+    exponent: ParameterConfig = _parameter(1.0, 0.1, 3.0, fit=False)
+    transition_speed: ParameterConfig = _parameter(1.0e-3, 1e-6, 1.0, fit=False)
+    viscosity: ParameterConfig = _parameter(1.0e4, 1.0, 1e9, fit=False)
+    bulk_modulus: ParameterConfig = _parameter(1.9e8, 1e6, 1e11, fit=False)
+
+
+class FrictionStudy(_Strict):
+    """The parametric study (thesis Figs. 7.7 - 7.9): the model at each of ``values`` of
+    ``parameter`` (the others at the fitted values) for the run ``run``."""
+
+    parameter: Literal[
+        "coefficient",
+        "sticking_stress",
+        "exponent",
+        "transition_speed",
+        "viscosity",
+        "bulk_modulus",
+    ] = "coefficient"
+    values: list[Annotated[float, Field(ge=0.0, allow_inf_nan=False)]] = Field(
+        min_length=1, max_length=12
+    )
+    run: int | None = None
+
+
+class FrictionConfig(_Strict):
+    """Friction fit: ``law`` (``hydrodynamic``, ``constant`` or ``transition``),
+    ``[columns]``, ``[mold]``, ``[[runs]]``, ``[sensors]`` (column name -> position x from
+    the closed end in m, in [0, mold.length]; none: force only), ``exclude`` (sensors left
+    out), ``[setup]``, ``[weights]``, ``[parameters]``, ``[study]`` (optional), ``[fit]``."""
+
+    kind: Literal["friction"]
+    law: Literal["hydrodynamic", "constant", "transition"] = "hydrodynamic"
+    columns: FrictionColumns = Field(default_factory=FrictionColumns)
+    mold: FrictionMold
+    runs: list[FrictionRun] = Field(min_length=1)
+    sensors: dict[str, NonNegative] = Field(default_factory=dict)
+    exclude: list[str] = Field(default_factory=list)
+    setup: FrictionSetup = Field(default_factory=FrictionSetup)
+    weights: FrictionWeights = Field(default_factory=FrictionWeights)
+    parameters: FrictionParameters = Field(default_factory=FrictionParameters)
+    study: FrictionStudy | None = None
+    fit: FitOptions = Field(default_factory=FitOptions)
+
+    @model_validator(mode="after")
+    def _checks(self) -> FrictionConfig:
+        for name, x in self.sensors.items():
+            if x > self.mold.length:
+                raise ValueError(
+                    f"sensors.{name} = {x!r} m is outside the mold (expected in [0, "
+                    f"mold.length = {self.mold.length!r}] m)"
+                )
+        for name in self.exclude:
+            if name not in self.sensors:
+                raise ValueError(f"exclude names {name!r}, which is not a sensor")
+        numbers = [r.run for r in self.runs]
+        if len(set(numbers)) != len(numbers):
+            raise ValueError(f"runs: run numbers {numbers} repeat (expected unique)")
+        if self.study is not None and self.study.run is not None:
+            if self.study.run not in numbers:
+                raise ValueError(f"study.run = {self.study.run!r} is not one of the runs")
+        return self
+
+
+CONFIGS = {
+    "heat": HeatConfig,
+    "viscosity": ViscosityConfig,
+    "compaction": CompactionConfig,
+    "friction": FrictionConfig,
+}
 
 
 def _location(loc: tuple) -> str:
     return ".".join(str(part) for part in loc) or "(top level)"
 
 
-def load_config(path: str | Path, kind: str) -> HeatConfig | ViscosityConfig | CompactionConfig:
+def load_config(
+    path: str | Path, kind: str
+) -> HeatConfig | ViscosityConfig | CompactionConfig | FrictionConfig:
     """The validated config of ``kind`` from the TOML file ``path``; raises
     :class:`ConfigError` with one line naming the key."""
     path = Path(path)

@@ -22,6 +22,8 @@ __all__ = [
     "fit_json",
     "material_toml",
     "plot_compaction",
+    "plot_friction",
+    "plot_friction_study",
     "plot_heat",
     "plot_viscosity",
     "write_outputs",
@@ -105,7 +107,11 @@ def write_outputs(result, table: Table, out: str | Path, config_path: str | None
         f"smcsim fit {result.kind}: fitted to {table.path} ({table.digest})\n"
         "paste the tables below into the [material] table of a case"
     )
-    paths.append(atomic_write_text(out / "material.toml", material_toml(result.material(), header)))
+    if hasattr(result, "material_text"):
+        text = result.material_text(header)
+    else:
+        text = material_toml(result.material(), header)
+    paths.append(atomic_write_text(out / "material.toml", text))
     paths += result.plot(out / "plots")
     return paths
 
@@ -214,5 +220,99 @@ def plot_compaction(fit, path: Path) -> Path:
     gap_res.set_xlabel("Gap h in mm")
     strain_res.set_xlabel("Hencky strain de")
     figure.suptitle("compaction: equation of state p(de)")
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def _pressure_lines(ax, time, measured, model, names, every):
+    colours = plt.cm.viridis(np.linspace(0.0, 0.9, max(len(names), 1)))
+    for j, name in enumerate(names):
+        ax.plot(time[::every], measured[::every, j] / 1e5, "o", ms=3, alpha=0.45, color=colours[j])
+        ax.plot(time, model[:, j] / 1e5, "-", color=colours[j], label=name)
+
+
+def plot_friction(fit, path: Path) -> Path:
+    """Thesis Figs. 7.7 - 7.9 (the fit): per run, the force in MN over time (measured as
+    markers, the fit as a line) and the sensor pressures in bar; force residuals below."""
+    runs = fit.runs
+    figure, axes = plt.subplots(
+        2,
+        len(runs) * (2 if fit.sensor_names else 1),
+        figsize=(6.0 * len(runs) * 1.6, 6.5),
+        squeeze=False,
+        gridspec_kw={"height_ratios": (3, 1)},
+    )
+    columns = 2 if fit.sensor_names else 1
+    for k, run in enumerate(runs):
+        every = max(1, run.time.size // 40)
+        top, bottom = axes[0, columns * k], axes[1, columns * k]
+        top.plot(
+            run.time[::every], run.force[::every] / 1e6, "o", ms=3, alpha=0.6, label="measured"
+        )
+        top.plot(run.time, fit.model_force[k] / 1e6, "-", color="C3", label="fit")
+        top.set_title(f"run {run.run}: {100 * run.coverage:.0f} % coverage")
+        top.set_ylabel("Compression force in MN")
+        top.legend(fontsize=8)
+        bottom.plot(run.time, (run.force - fit.model_force[k]) / 1e6, ".", ms=3)
+        bottom.axhline(0.0, color="k", lw=0.6)
+        bottom.set_ylabel("measured - fitted in MN")
+        bottom.set_xlabel("Time t in s")
+        if fit.sensor_names:
+            ax = axes[0, columns * k + 1]
+            _pressure_lines(
+                ax, run.time, run.pressures, fit.model_pressures[k], fit.sensor_names, every
+            )
+            ax.set_ylabel("Pressure in bar")
+            ax.legend(fontsize=6, ncol=2)
+            res = axes[1, columns * k + 1]
+            res.plot(run.time, (run.pressures - fit.model_pressures[k]) / 1e5, ".", ms=2)
+            res.axhline(0.0, color="k", lw=0.6)
+            res.set_ylabel("measured - fitted in bar")
+            res.set_xlabel("Time t in s")
+    figure.suptitle(f"friction: {fit.config.law} law")
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def plot_friction_study(fit, path: Path) -> Path:
+    """Thesis Figs. 7.7 - 7.9 (the parametric study): the force in MN of every candidate
+    value (lines) beside the measured force (markers), then one panel per candidate value
+    with the sensor pressures in bar (model lines, measured markers; the force where no
+    sensor is used)."""
+    run = fit._study_run()
+    name = fit.config.study.parameter
+    unit = fit.result.units.get(name, "")
+    count = len(fit.study) + 1
+    columns = min(count, 3)
+    rows = -(-count // columns)
+    figure, axes = plt.subplots(
+        rows, columns, figsize=(4.6 * columns, 3.6 * rows), squeeze=False, sharex=True
+    )
+    every = max(1, run.time.size // 40)
+    first = axes[0, 0]
+    first.plot(
+        run.time[::every], run.force[::every] / 1e6, "o", ms=3, color="0.5", label="measured"
+    )
+    colours = plt.cm.plasma(np.linspace(0.0, 0.8, len(fit.study)))
+    for colour, (value, (force, _)) in zip(colours, fit.study.items(), strict=True):
+        first.plot(run.time, force / 1e6, "-", color=colour, label=f"{value:.3g} {unit}")
+    first.set_ylabel("Compression force in MN")
+    first.set_title(f"run {run.run}: {100 * run.coverage:.0f} % coverage")
+    first.legend(fontsize=7)
+    for index, (value, (force, pressures)) in enumerate(fit.study.items(), start=1):
+        ax = axes.flat[index]
+        if fit.sensor_names:
+            _pressure_lines(ax, run.time, run.pressures, pressures, fit.sensor_names, every)
+            ax.set_ylabel("Pressure in bar")
+        else:
+            ax.plot(run.time[::every], run.force[::every] / 1e6, "o", ms=3, color="0.5")
+            ax.plot(run.time, force / 1e6, "-", color="C3")
+            ax.set_ylabel("Compression force in MN")
+        ax.set_title(f"{name} = {value:.3g} {unit}")
+    for ax in axes.flat[count:]:
+        ax.axis("off")
+    for ax in axes[-1]:
+        ax.set_xlabel("Time t in s")
+    figure.suptitle("friction: parametric study, model (lines) and experiment (markers)")
     figure.tight_layout()
     return _save(figure, path)
