@@ -140,7 +140,7 @@ def test_bad_configs_are_one_line_naming_the_key(tmp_path, extra, expected):
     assert "\n" not in str(error.value)
 
 
-@pytest.mark.parametrize("kind", ["heat", "viscosity", "compaction"])
+@pytest.mark.parametrize("kind", ["heat", "viscosity", "compaction"])  # friction: its own test
 def test_fit_command_on_the_shipped_examples(tmp_path, kind):
     out = tmp_path / kind
     result = runner.invoke(
@@ -221,7 +221,7 @@ def test_fit_command_errors_are_one_line_with_exit_code_2(tmp_path):
     )
     assert result.exit_code == 2
     assert "column 'T1 [C]', row 3" in result.output
-    result = runner.invoke(app, ["fit", "friction", str(data), "--config", "x.toml"])
+    result = runner.invoke(app, ["fit", "stiffness", str(data), "--config", "x.toml"])
     assert result.exit_code == 2
     assert "unknown kind" in result.output
 
@@ -241,7 +241,7 @@ def test_smcsim_new_fit_and_fit_run_from_the_command_line(tmp_path):
     assert "fit" in runner.invoke(app, ["--help"]).output
 
 
-@pytest.mark.parametrize("kind", ["heat", "viscosity", "compaction"])
+@pytest.mark.parametrize("kind", ["heat", "viscosity", "compaction", "friction"])
 def test_new_fit_templates_match_the_examples_and_run(tmp_path, kind, capsys):
     commands.new_fit(f"fit-{kind}", tmp_path)
     for name in (f"fit-{kind}.toml", f"{kind}.csv"):

@@ -26,13 +26,11 @@ from smcsim.characterization.data import DataError, read_table
 
 __all__ = ["KINDS", "ConfigError", "DataError", "fit_kind", "run_fit"]
 
-KINDS = ("heat", "viscosity", "compaction")
-#: Kinds that fit (:func:`fit_kind`) but are not yet registered with ``smcsim fit``.
-UNREGISTERED_KINDS = ("friction",)
+KINDS = ("heat", "viscosity", "compaction", "friction")
 
 
 def fit_kind(kind: str, table, config):
-    """The fit of ``kind`` (one of :data:`KINDS` or :data:`UNREGISTERED_KINDS`) to a read
+    """The fit of ``kind`` (one of :data:`KINDS`) to a read
     ``table`` with a validated ``config``: a ``HeatFit``, ``ViscosityFit``,
     ``CompactionFit`` or ``FrictionFit``."""
     if kind == "heat":

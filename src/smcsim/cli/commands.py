@@ -234,12 +234,12 @@ def patch(
 
 #: ``smcsim new`` names of the fit templates: name -> (kind, data file of the example).
 FIT_TEMPLATES = {
-    f"fit-{kind}": (kind, f"{kind}.csv") for kind in ("heat", "viscosity", "compaction")
+    f"fit-{kind}": (kind, f"{kind}.csv") for kind in ("heat", "viscosity", "compaction", "friction")
 }
 
 
 def fit(
-    kind: Annotated[str, typer.Argument(help="heat | viscosity | compaction")],
+    kind: Annotated[str, typer.Argument(help="heat | viscosity | compaction | friction")],
     data: Annotated[Path, typer.Argument(help="CSV file, header 'name [unit]' per column.")],
     config: Annotated[Path, typer.Option(help="FIT.toml: what was measured, what to fit.")],
     out: Annotated[Path, typer.Option(help="Results folder.")] = Path("results/fit"),
