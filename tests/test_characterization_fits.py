@@ -290,9 +290,23 @@ def _press_1d(eos: TabulatedEOS, viscosity: float):
     return history.column("time_s"), history.column("gap_m"), history.column("force_N")
 
 
-def test_compaction_table_fed_through_the_1d_model_reproduces_its_force_gap_curve():
+SMOOTH_STRAINS = np.linspace(-0.3, 0.0, 301)
+SMOOTH_EOS = TabulatedEOS(
+    strains=SMOOTH_STRAINS.tolist(), pressures=(0.5e6 * np.expm1(-SMOOTH_STRAINS / 0.1)).tolist()
+)
+"""The exponential EOS of TRUE_EOS, tabulated finely (301 points): a curve that a table of
+13 points can only approximate."""
+
+
+@pytest.mark.parametrize(("eos", "limit"), [(TRUE_EOS, 1e-4), (SMOOTH_EOS, 0.01)])
+def test_compaction_table_fed_through_the_1d_model_reproduces_its_force_gap_curve(eos, limit):
+    """The 1D model's force-gap curve of a full-coverage run, fitted with a 13-point table,
+    the table read back by the EOS interpolation and run again: the force again within 1 %
+    of the maximum. From the 7-point TRUE_EOS (whose points the 13 include: reproduced to
+    1e-6 of F_max) and from the finely tabulated exponential (the piecewise linear table
+    between 13 points: measured 0.32 %)."""
     viscosity = 1e4
-    time, gap, force = _press_1d(TRUE_EOS, viscosity)
+    time, gap, force = _press_1d(eos, viscosity)
     fitted = fit_compaction(
         _compaction_table(time, gap, force), _compaction_config(paste_viscosity=viscosity, knots=13)
     )
@@ -300,4 +314,4 @@ def test_compaction_table_fed_through_the_1d_model_reproduces_its_force_gap_curv
     _, gap_again, force_again = _press_1d(fitted.eos, viscosity)
     again = np.interp(gap[1:], gap_again[::-1], force_again[::-1])
     error = np.max(np.abs(again - force[1:])) / force.max()
-    assert error < 0.01, error
+    assert error < limit, error
