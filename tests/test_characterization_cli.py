@@ -241,7 +241,7 @@ def test_smcsim_new_fit_and_fit_run_from_the_command_line(tmp_path):
     assert "fit" in runner.invoke(app, ["--help"]).output
 
 
-@pytest.mark.parametrize("kind", ["heat", "viscosity", "compaction", "friction"])
+@pytest.mark.parametrize("kind", ["heat", "viscosity", "compaction", "friction", "patch"])
 def test_new_fit_templates_match_the_examples_and_run(tmp_path, kind, capsys):
     commands.new_fit(f"fit-{kind}", tmp_path)
     for name in (f"fit-{kind}.toml", f"{kind}.csv"):

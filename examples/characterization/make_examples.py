@@ -2,10 +2,10 @@
 
     python examples/characterization/make_examples.py
 
-writes ``heat.csv``, ``viscosity.csv``, ``compaction.csv`` and ``friction.csv`` next to
-this script and copies them with the configs ``fit-KIND.toml`` into the package's
-templates (``smcsim new fit-KIND`` writes them out). The data are synthetic: the forward
-model with the "true" parameters below plus Gaussian noise with the stated level and
+writes ``heat.csv``, ``viscosity.csv``, ``compaction.csv``, ``friction.csv`` and
+``patch.csv`` next to this script and copies them with the configs ``fit-KIND.toml`` into
+the package's templates (``smcsim new fit-KIND`` writes them out). The data are synthetic:
+the forward model with the "true" parameters below plus Gaussian noise with the stated level and
 seed, so a fit of them must find the true values within its
 standard errors. The true values are illustrative smcsim choices, not the thesis's
 (its fitted values are lost).
@@ -30,6 +30,11 @@ standard errors. The true values are illustrative smcsim choices, not the thesis
   equation of state of 190 MPa, true friction hydrodynamic lambda = 3 MN s/m^3; 20 cells,
   0.02 s steps, rows every 0.02 s; noise 1 % of the maximum force and of the largest
   sensor pressure (seed 4).
+* patch (7.2): the UD patch model (:mod:`smcsim.characterization.patch`, the built-in
+  ``patch_bias_extension`` case at 20 C) with 12.3 x 13.3 mm elements (the matrix fracture
+  energy raised to 3 kJ/m^2 for that mesh) and 8 steps per run, true matrix shear modulus
+  0.25 GPa and viscosity 3e6 Pa s; bias-extension curves at 500 and 50 mm/min to 0.6 mm
+  (before the matrix damage starts), rows every 0.05 mm; force noise 1 N (seed 5).
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ import numpy as np
 
 from smcsim.characterization.friction import RunData, run_model, run_setup
 from smcsim.characterization.heat import sensor_temperatures
+from smcsim.characterization.patch import case_data, run_case, run_curve
 from smcsim.press import Press, PressProfile
 from smcsim.rheology.eos import TabulatedEOS
 from smcsim.rheology.paste import CrossWLFViscosity, NewtonianViscosity
@@ -67,6 +73,9 @@ FRICTION_TRUE = {
 }
 FRICTION_SENSORS = (0.032, 0.146, 0.248, 0.35, 0.45, 0.552, 0.604, 0.654, 0.709, 0.764)
 FRICTION_NOISE = 0.01
+PATCH_TRUE = {"shear_modulus": 2.5e8, "viscosity": 3.0e6}
+PATCH_SPEEDS = (500.0 / 6e4, 50.0 / 6e4)  # m/s
+PATCH_NOISE_N = 1.0
 
 
 def compaction_true_eos() -> TabulatedEOS:
@@ -188,21 +197,47 @@ def write_friction(folder: Path) -> None:
     (folder / "friction.csv").write_text(header + "\n" + "\n".join(rows) + "\n")
 
 
+def write_patch(folder: Path) -> None:
+    rng = np.random.default_rng(5)
+    displacement = np.arange(1, 13) * 0.05e-3
+    data = case_data(None)
+    lines = ["run [-],displacement [mm],force [N]"]
+    for run, speed in enumerate(PATCH_SPEEDS, start=1):
+        case = run_case(
+            data,
+            PATCH_TRUE,
+            displacement=float(displacement[-1]),
+            speed=speed,
+            steps=8,
+            element_size=0.0125,
+            material={"matrix": {"fracture_energy": 3.0e3}},
+        )
+        force, _ = run_curve(case, displacement)
+        force = force + PATCH_NOISE_N * rng.normal(size=force.size)
+        lines += [f"{run},{d * 1e3:.3f},{f:.3f}" for d, f in zip(displacement, force, strict=True)]
+    (folder / "patch.csv").write_text("\n".join(lines) + "\n")
+
+
 def main() -> None:
-    for write in (write_heat, write_viscosity, write_compaction, write_friction):
+    for write in (write_heat, write_viscosity, write_compaction, write_friction, write_patch):
         write(HERE)
     for name in (
         "heat.csv",
         "viscosity.csv",
         "compaction.csv",
         "friction.csv",
+        "patch.csv",
         "fit-heat.toml",
         "fit-viscosity.toml",
         "fit-compaction.toml",
         "fit-friction.toml",
+        "fit-patch.toml",
     ):
         shutil.copyfile(HERE / name, TEMPLATES / name)
-    print(f"wrote heat.csv, viscosity.csv, compaction.csv, friction.csv to {HERE} and {TEMPLATES}")
+    print(
+        "wrote heat.csv, viscosity.csv, compaction.csv, friction.csv, patch.csv to "
+        f"{HERE} and {TEMPLATES}"
+    )
 
 
 if __name__ == "__main__":

@@ -9,7 +9,9 @@
 * ``compaction`` (7.1.3): the equation of state as a monotone table ``p(de)`` from force
   and gap of a full-coverage compaction run (:mod:`.compaction`);
 * ``friction`` (7.1.4): the mold friction law from force, gap and sensor pressures of press
-  rheometer runs with the 1D model, and the parametric study (:mod:`.friction`).
+  rheometer runs with the 1D model, and the parametric study (:mod:`.friction`);
+* ``patch`` (7.2): the matrix shear modulus and viscosity of the UD patch model from
+  bias-extension force-displacement curves (:mod:`.patch`).
 
 Modules: :mod:`.data` (CSV with units -> SI, one-line errors naming column and row),
 :mod:`.config` (FIT.toml per kind), :mod:`.fitting` (``least_squares`` with bounds, robust
@@ -26,13 +28,13 @@ from smcsim.characterization.data import DataError, read_table
 
 __all__ = ["KINDS", "ConfigError", "DataError", "fit_kind", "run_fit"]
 
-KINDS = ("heat", "viscosity", "compaction", "friction")
+KINDS = ("heat", "viscosity", "compaction", "friction", "patch")
 
 
 def fit_kind(kind: str, table, config):
     """The fit of ``kind`` (one of :data:`KINDS`) to a read
     ``table`` with a validated ``config``: a ``HeatFit``, ``ViscosityFit``,
-    ``CompactionFit`` or ``FrictionFit``."""
+    ``CompactionFit``, ``FrictionFit`` or ``PatchFit``."""
     if kind == "heat":
         from smcsim.characterization.heat import fit_heat
 
@@ -49,6 +51,10 @@ def fit_kind(kind: str, table, config):
         from smcsim.characterization.friction import fit_friction
 
         return fit_friction(table, config)
+    if kind == "patch":
+        from smcsim.characterization.patch import fit_patch
+
+        return fit_patch(table, config)
     raise ConfigError(f"KIND = {kind!r}: unknown kind (expected one of {', '.join(KINDS)})")
 
 

@@ -26,6 +26,7 @@ __all__ = [
     "FrictionConfig",
     "HeatConfig",
     "ParameterConfig",
+    "PatchConfig",
     "ViscosityConfig",
     "load_config",
 ]
@@ -349,11 +350,80 @@ class FrictionConfig(_Strict):
         return self
 
 
+# -- UD patch (thesis 7.2) ---------------------------------------------------------------------
+
+
+class PatchColumns(_Strict):
+    """Names of the data columns: ``run`` (the run number of each row; None or a column
+    the data lack: one run), displacement and force."""
+
+    run: str | None = "run"
+    displacement: str = "displacement"
+    force: str = "force"
+
+
+class PatchRun(_Strict):
+    """One bias-extension curve: its number ``run`` in the data's run column and the
+    crosshead ``speed`` (m/s)."""
+
+    run: int = 1
+    speed: Positive
+
+
+class PatchSetup(_Strict):
+    """The patch model of each run (:mod:`smcsim.characterization.patch`): ``case`` (a
+    patch case TOML, relative to the working folder; omitted: the built-in
+    ``patch_bias_extension``), ``element_size`` (m; omitted: the case's), ``steps`` per
+    run, ``diff_step`` (the relative step of the finite-difference Jacobian)."""
+
+    case: str | None = None
+    element_size: Positive | None = None
+    steps: Annotated[int, Field(ge=2, le=2000)] = 8
+    diff_step: Annotated[float, Field(gt=0.0, lt=0.1)] = 1e-4
+
+
+class PatchWeights(_Strict):
+    """The force residual is divided by ``force`` (N, its measurement noise)."""
+
+    force: Positive = 1.0
+
+
+class PatchParameters(_Strict):
+    """The matrix ``shear_modulus`` G_M (Pa) and ``viscosity`` eta_M (Pa s) at the test
+    temperature."""
+
+    shear_modulus: ParameterConfig = _parameter(2.0e8, 1e5, 1e11)
+    viscosity: ParameterConfig = _parameter(2.0e6, 0.0, 1e10)
+
+
+class PatchConfig(_Strict):
+    """UD patch fit: ``[columns]``, ``[[runs]]``, ``[setup]``, ``[material]`` (a partial
+    patch material table merged into the case's), ``[weights]``, ``[parameters]``,
+    ``[fit]``."""
+
+    kind: Literal["patch"]
+    columns: PatchColumns = Field(default_factory=PatchColumns)
+    runs: list[PatchRun] = Field(min_length=1)
+    setup: PatchSetup = Field(default_factory=PatchSetup)
+    material: dict = Field(default_factory=dict)
+    weights: PatchWeights = Field(default_factory=PatchWeights)
+    parameters: PatchParameters = Field(default_factory=PatchParameters)
+    fit: FitOptions = Field(default_factory=FitOptions)
+
+    @model_validator(mode="after")
+    def _checks(self) -> PatchConfig:
+        numbers = [r.run for r in self.runs]
+        if len(set(numbers)) != len(numbers):
+            raise ValueError(f"runs: run numbers {numbers} repeat (expected unique)")
+        return self
+
+
 CONFIGS = {
     "heat": HeatConfig,
     "viscosity": ViscosityConfig,
     "compaction": CompactionConfig,
     "friction": FrictionConfig,
+    "patch": PatchConfig,
 }
 
 
@@ -363,7 +433,7 @@ def _location(loc: tuple) -> str:
 
 def load_config(
     path: str | Path, kind: str
-) -> HeatConfig | ViscosityConfig | CompactionConfig | FrictionConfig:
+) -> HeatConfig | ViscosityConfig | CompactionConfig | FrictionConfig | PatchConfig:
     """The validated config of ``kind`` from the TOML file ``path``; raises
     :class:`ConfigError` with one line naming the key."""
     path = Path(path)

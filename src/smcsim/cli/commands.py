@@ -234,12 +234,13 @@ def patch(
 
 #: ``smcsim new`` names of the fit templates: name -> (kind, data file of the example).
 FIT_TEMPLATES = {
-    f"fit-{kind}": (kind, f"{kind}.csv") for kind in ("heat", "viscosity", "compaction", "friction")
+    f"fit-{kind}": (kind, f"{kind}.csv")
+    for kind in ("heat", "viscosity", "compaction", "friction", "patch")
 }
 
 
 def fit(
-    kind: Annotated[str, typer.Argument(help="heat | viscosity | compaction | friction")],
+    kind: Annotated[str, typer.Argument(help="heat | viscosity | compaction | friction | patch")],
     data: Annotated[Path, typer.Argument(help="CSV file, header 'name [unit]' per column.")],
     config: Annotated[Path, typer.Option(help="FIT.toml: what was measured, what to fit.")],
     out: Annotated[Path, typer.Option(help="Results folder.")] = Path("results/fit"),
@@ -247,7 +248,8 @@ def fit(
     """Fit a material model to measurements: fit.json, material.toml, plots/.
 
     heat (thesis 7.1.1): conductivity and gap conductance; viscosity (7.1.2): Cross-WLF;
-    compaction (7.1.3): the equation of state as a table. smcsim new fit-KIND writes a
+    compaction (7.1.3): the equation of state as a table; patch (7.2): the matrix shear
+    modulus and viscosity from bias-extension curves. smcsim new fit-KIND writes a
     config and example data to start from."""
     from smcsim.characterization import KINDS, ConfigError, DataError, run_fit
 
