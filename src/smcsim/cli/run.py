@@ -223,9 +223,9 @@ def new(
     """Write CASE_NAME.toml, a commented case file of the chosen solver to start from.
 
     A small valid case whose comments name every table, the units and allowed values.
-    ``smcsim new fit-heat`` (``fit-viscosity``, ``fit-compaction``, ``fit-friction``)
-    writes a commented fit configuration and its example data set instead (``smcsim
-    fit``)."""
+    ``smcsim new fit-heat`` (``fit-viscosity``, ``fit-compaction``, ``fit-friction``,
+    ``fit-patch``) writes a commented fit configuration and its example data set instead
+    (``smcsim fit``)."""
     from smcsim.cli.commands import FIT_TEMPLATES, new_fit
 
     if case_name in FIT_TEMPLATES:
