@@ -187,3 +187,20 @@ def test_fit_friction_command_on_the_shipped_example(tmp_path):
     assert law.coefficient == r.values["coefficient"]
     MaterialConfig.model_validate(material["material"])
     assert {p.name for p in paths if p.suffix == ".png"} == {"friction.png", "friction_study.png"}
+
+
+def test_the_weights_decide_which_data_the_fit_follows(clean):
+    """Force data 5 % too high (a miscalibrated load cell), clean pressures: with the force
+    weighted 1000 times looser than its scale (``weights.force`` = 1000 x the force's own
+    size) the fit follows the pressures and lambda stays within 1 % of the truth; with the
+    pressures weighted 1000 times looser it follows the biased force and lambda moves by
+    more than 2 %. So each weight divides its own rows (measured: 3.5e-8 and +5.0 %; the
+    force rows divided by the pressure weight fail it)."""
+    time, gap, force, pressures = clean
+    biased = (time, gap, 1.05 * force, pressures)
+    scale_f, scale_p = 0.01 * force.max(), 0.01 * pressures.max()
+    follows_pressures = fit_friction(_table(*biased), _config((1e3 * scale_f, scale_p))).result
+    follows_force = fit_friction(_table(*biased), _config((scale_f, 1e3 * scale_p))).result
+    lam = TRUE["coefficient"]
+    assert abs(follows_pressures.values["coefficient"] / lam - 1.0) < 0.01
+    assert abs(follows_force.values["coefficient"] / lam - 1.0) > 0.02
