@@ -9,7 +9,7 @@ from smcsim.flow.krylov import solve
 from smcsim.flow.layout import Layout, column_cells, loose_cells
 from smcsim.flow.solver import FlowSolver, FlowState
 from smcsim.flow.stokes import assemble
-from smcsim.flow.transport import _supported
+from smcsim.flow.transport import _supported, settle_cells
 from smcsim.rheology.friction import friction_law
 from smcsim.rheology.paste import CrossWLFViscosity, NewtonianViscosity
 
@@ -46,6 +46,41 @@ def test_partial_cells_are_merged_and_volumes_add_up():
     heights = np.nansum(top - bottom, axis=-1)
     np.testing.assert_allclose(heights, (z_upper - z_lower).ravel()[None, :], rtol=1e-12)
     assert first.tolist() == [[0, 0, 0]] and last.tolist() == [[4, 3, 0]]
+
+
+@pytest.mark.parametrize("compressible", [True, False])
+@pytest.mark.parametrize("below", [0.3, 1.0])
+def test_a_fluid_top_cell_merged_into_a_partly_filled_cell_leaves_the_fluid(compressible, below):
+    """The upper mold moves from 3.6 to 3.4 mm: the full fluid top cells (level 3, 0.6 of
+    a cell open) merge into level 2. Where level 2 held only 30 % SMC the merged cell is a
+    front cell with the SMC volume and mass the two held (before, a compressible SMC
+    kept it fluid and filled it at 0.64 of its density: a tension of 0.45 K that tore a
+    25 % fiber run's steps down to 1e-5 s); where level 2 was full it stays fluid."""
+    spacing = (1.0e-3, 1.0e-3, 1.0e-3)
+    z_edges = np.arange(5) * 1.0e-3
+    cell = np.prod(spacing)
+    volume = np.zeros((3, 3, 4))
+    volume[:, :, :2] = cell
+    volume[:, :, 2] = below * cell
+    volume[:, :, 3] = 0.6 * cell
+    fluid = volume >= 0.6 * cell
+    density = 1900.0
+    extras = np.stack([density * volume, 300.0 * density * volume])
+    z_lower = np.zeros((3, 3))
+    capacity = np.full(volume.shape, cell)  # the open volumes before the step
+    capacity[..., 3] = 0.6 * cell
+    moved, carried, fluid_after, layout = settle_cells(
+        volume, extras, fluid, z_lower, np.full((3, 3), 3.4e-3), spacing, z_edges, None,
+        compressible=compressible, capacity=capacity,
+    )  # fmt: skip
+    assert layout.last.tolist() == [[2] * 3] * 3
+    np.testing.assert_allclose(layout.volume[..., 2], 1.4 * cell, rtol=1e-12)
+    assert carried[0].sum() == pytest.approx(extras[0].sum(), rel=1e-14)
+    merged_fluid = below == 1.0
+    assert np.all(fluid_after[..., 2] == merged_fluid)
+    assert fluid_after[..., :2].all() and not fluid_after[..., 3].any()
+    held = 1.4 if compressible and merged_fluid else below + 0.6  # a fluid cell is full
+    np.testing.assert_allclose(moved[..., 2], held * cell, rtol=1e-12)
 
 
 @pytest.mark.parametrize("method", ["direct", "krylov"])

@@ -129,3 +129,20 @@ def test_ud_stack_force_at_two_grid_resolutions(resolutions):
     front's, not the fibers' (see the test above)."""
     fine, coarse = resolutions["ud_stack", "fine"], resolutions["ud_stack", "coarse"]
     assert coarse == pytest.approx(fine, rel=0.03)
+
+
+@pytest.mark.slow
+def test_the_paste_stack_closes_at_25_percent_fibers(tmp_path):
+    """square_stack with 25 % planar isotropic fibers (rp = 72.9) on its built-in grid
+    closes to the final gap at the run's step (0.1 s; measured: 100 steps, 13.05 kN, 30 s).
+    A full fluid top cell the mold merged into a partly filled cell below used to stay
+    fluid at 0.5 - 0.6 of its density; its tension held the SMC at up to 29 m/s and the
+    run's steps fell to 1e-5 s at t = 5.3 s."""
+    overrides = {
+        "fibers.volume_fraction": 0.25, "fibers.aspect_ratio": 72.9,
+        "fibers.initial_orientation": "planar_isotropic", "output.interval": 100.0,
+    }  # fmt: skip
+    run = run_flow_case(load_case("square_stack", overrides), tmp_path / "run")
+    assert run.summary["final_gap_m"] == pytest.approx(0.005, rel=1e-9)
+    assert run.summary["steps"] <= 110
+    assert 5e3 < run.summary["max_force_N"] < 5e4

@@ -386,7 +386,7 @@ class FlowSolver:
             extras[1] += dt * self.reference_density * viscous_heat(solution, self.thermal)
         stroke = state.stroke + speed * dt
         volume, extras, fluid, geometry = self._settled(
-            volume, extras, state.fluid, stroke, inflows
+            volume, extras, state.fluid, stroke, inflows, solution.layout.volume
         )
         mass, heat = extras[:2]
         temperature = np.divide(
@@ -422,13 +422,14 @@ class FlowSolver:
         )  # fmt: skip
         return state.with_extensive(extras, smc_volume=volume, fluid=fluid, temperature=temperature)
 
-    def _settled(self, volume, extras, fluid, stroke, inflows):
+    def _settled(self, volume, extras, fluid, stroke, inflows, capacity=None):
         """:func:`smcsim.flow.transport.settle_cells` in the cavity at ``stroke``: the
-        volume, the extras, the fluid cells and the layout after the hand-over and fill."""
+        volume, the extras, the fluid cells and the layout after the hand-over and fill
+        (``capacity`` the open volumes the SMC was transported on)."""
         z_lower, z_upper = self.bounds(stroke)
         return settle_cells(
             volume, extras, fluid, z_lower, z_upper, self.spacing, self.z_edges, inflows,
-            compressible=self.eos is not None,
+            compressible=self.eos is not None, capacity=capacity,
         )  # fmt: skip
 
 

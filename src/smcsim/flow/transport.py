@@ -103,6 +103,7 @@ def settle_cells(
     z_edges: np.ndarray,
     inflows,
     compressible: bool,
+    capacity: np.ndarray | None = None,
 ):
     """Hand the SMC of cells the mold has closed or merged to the open cell of their
     column, pass overflows on, and mark full cells fluid (fluid stays fluid).
@@ -114,7 +115,13 @@ def settle_cells(
     volume, the extras, the fluid cells and the layout of the cavity (its geometry; its
     fluid cells are those before this fill). A ``compressible`` SMC fills its fluid cells
     whatever its density: their SMC volume is set to the open volume (the mass is what is
-    conserved)."""
+    conserved). ``capacity`` (nx, ny, nz) m^3, the open volumes of the layout the SMC was
+    transported on (None for an initial state): a compressible fluid cell into which the
+    mold merged front cells whose air (capacity minus SMC volume) exceeds
+    :data:`DRAIN_TOLERANCE` of the merged volume is a front cell again (kept fluid, it would
+    fill that air at once by lowering its density: a tension of that order of the bulk
+    modulus, which at high fiber content held SMC at tens of m/s and tore a run's steps
+    down to 1e-5 s)."""
     is_open, _, _, first, last = column_cells(z_edges, z_lower, z_upper, 1e-3 * spacing[2])
     owner = owner_cells(first, last, volume.shape[2])
     held = volume.sum(axis=2) > 0
@@ -136,6 +143,15 @@ def settle_cells(
     kept = owned
     if not compressible:  # a fluid cell that drained (free surface) is a front cell again
         kept = owned & (moved >= (1.0 - DRAIN_TOLERANCE) * layout.volume)
+    elif capacity is not None:  # ... and one that took in the air of a partly filled cell
+        air = np.zeros_like(volume)
+        front = ~fluid[ii, jj, kk]
+        np.add.at(
+            air,
+            tuple(t[front] for t in target),
+            np.clip(capacity[ii, jj, kk][front] - volume[ii, jj, kk][front], 0.0, None),
+        )
+        kept = owned & (air <= DRAIN_TOLERANCE * layout.volume)
     fluid = _supported(kept & is_open, full & (moved > 0) & is_open, is_open)
     if compressible:
         moved = np.where(fluid, layout.volume, moved)
