@@ -62,7 +62,7 @@ def _solve3_into(inverse, m, out, row):
 
 
 @numba.njit(parallel=True, cache=True)
-def _solve_chains(offsets, nodes, drag, rhs, rest_length, axial, dt):
+def _solve_chains(offsets, nodes, drag, rhs, rest_length, axial, dt, with_tension):
     count_all = nodes.shape[0]
     velocities = np.zeros_like(nodes)
     diag = drag.copy()
@@ -83,7 +83,7 @@ def _solve_chains(offsets, nodes, drag, rhs, rest_length, axial, dt):
             length = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
             p = (e0 / length, e1 / length, e2 / length)
             modulus = axial[bundle] / rest_length[segment]
-            tension = modulus * (length - rest_length[segment])
+            tension = modulus * (length - rest_length[segment]) if with_tension else 0.0
             k = dt * modulus
             coupling[n] = k
             for a in range(3):
@@ -145,8 +145,15 @@ def solve_chains(
     rest_length: NDArray[np.float64],
     axial_stiffness: NDArray[np.float64],
     dt: float,
+    *,
+    tension: bool = True,
 ) -> NDArray[np.float64]:
     """Node velocities (N, 3) (m/s) of the force balance with the implicit truss.
+
+    ``(D + K) v = rhs + T``: ``K`` the truss stiffness ``dt E A / l0 p p`` of the step,
+    ``T`` the truss forces at the current lengths; ``tension=False`` leaves ``T`` out
+    (the linear map ``rhs -> (D + K)^-1 rhs`` of the two-way coupling,
+    :mod:`smcsim.coupling.two_way`).
 
     Args:
         offsets: (B + 1,) bundle node offsets.
@@ -168,6 +175,7 @@ def solve_chains(
             np.ascontiguousarray(rest_length, dtype=float),
             np.ascontiguousarray(axial_stiffness, dtype=float),
             float(dt),
+            bool(tension),
         )
 
 

@@ -60,6 +60,8 @@ def solve(
     preconditioner: Preconditioner | None = None,
     schur: str | None = None,
     velocity: str | None = None,
+    extra=None,
+    preconditioning: StokesSystem | None = None,
 ):
     """Solve the saddle-point system; returns ``(u, p, report, preconditioner)``.
 
@@ -75,15 +77,32 @@ def solve(
     :mod:`smcsim.flow.krylov.preconditioner`). Raises
     :class:`FlowSolverError` when the Krylov solve does not reach ``rtol`` in
     ``maxiter`` iterations.
+
+    ``extra`` (the two-way coupled bundles, :class:`smcsim.coupling.two_way.TwoWayOperator`):
+    an object whose ``matvec(u)`` (n_u,) N adds a symmetric positive semi-definite operator
+    to the velocity block, applied matrix-free in every Krylov product (the direct method
+    assembles it column by column: small systems only). ``preconditioning``: a system of
+    the same layout whose velocity block approximates ``A + extra`` (the macroscopic
+    fiber viscosity of the bundles, say): the preconditioner and the diagonal scaling are
+    built from it (default: ``system``).
     """
     validate.one_of("method", method, METHODS)
     A, B = sp.csr_matrix(system.A), sp.csr_matrix(system.B)
     n_u, _n_p = A.shape[0], B.shape[0]
     BT = B.T.tocsr()
     fluid = system.layout.fluid
+    reference = system if preconditioning is None else preconditioning
+    if reference.A.shape != A.shape or reference.B.shape != B.shape:
+        raise ValueError(
+            f"preconditioning: a system of the same layout is needed (velocity block "
+            f"{reference.A.shape} against {A.shape})"
+        )
     pressure_scale = np.sqrt(system.viscosity[fluid] / system.layout.volume[fluid])
-    scale = np.concatenate([1.0 / np.sqrt(np.maximum(A.diagonal(), 1e-300)), pressure_scale])
+    diagonal = sp.csr_matrix(reference.A).diagonal()
+    scale = np.concatenate([1.0 / np.sqrt(np.maximum(diagonal, 1e-300)), pressure_scale])
     K_scaled = saddle_point_matrix(A, B, BT, system.compressibility, scale)
+    if extra is not None:
+        K_scaled = _with_extra(K_scaled, extra, scale[:n_u], method)
     rhs = scale * np.concatenate([system.f, system.g])
     x0 = None
     if initial is not None:
@@ -98,10 +117,10 @@ def solve(
         iterations, reused = 0, False
     else:
         reused = preconditioner is not None and preconditioner.signature == active_set_signature(
-            system
+            reference
         )
         if not reused:
-            preconditioner = build_preconditioner(system, schur, velocity)
+            preconditioner = build_preconditioner(reference, schur, velocity)
         setup = time.perf_counter() - start
 
         inverse = 1.0 / scale
@@ -115,7 +134,7 @@ def solve(
             # viscosity or orientation) can go stale: build one for this matrix and go on
             # from where GMRES stopped, before giving up.
             rebuilt = time.perf_counter()
-            preconditioner = build_preconditioner(system, schur, velocity)
+            preconditioner = build_preconditioner(reference, schur, velocity)
             setup += time.perf_counter() - rebuilt
             reused, rebuilds = False, 1
             x, more = right_gmres(K_scaled, rhs, apply, x0=x, rtol=rtol, maxiter=maxiter)
@@ -131,6 +150,34 @@ def solve(
     x = x * scale
     u, q = x[:n_u], x[n_u:]
     return u, -q, report, preconditioner
+
+
+EXTRA_DIRECT_LIMIT = 20000
+"""Most velocity unknowns for which the direct method assembles an ``extra`` operator."""
+
+
+def _with_extra(K_scaled: sp.csr_matrix, extra, scale_u: np.ndarray, method: str):
+    """The scaled system with ``diag(scale_u) extra diag(scale_u)`` added to its velocity
+    block: a matrix-free operator for the Krylov method, an assembled one (column by
+    column) for the direct method."""
+    n_u, n = scale_u.size, K_scaled.shape[0]
+    if method == "direct":
+        if n_u > EXTRA_DIRECT_LIMIT:
+            raise ValueError(
+                f"method: 'direct' assembles the extra operator column by column, for at "
+                f"most {EXTRA_DIRECT_LIMIT} velocity unknowns (got {n_u}): use 'krylov'"
+            )
+        columns = np.column_stack([extra.matvec(scale_u[k] * np.eye(1, n_u, k).ravel())
+                                   for k in range(n_u)])  # fmt: skip
+        block = sp.csr_matrix(scale_u[:, None] * columns)
+        return sp.csr_matrix(K_scaled + sp.block_diag([block, sp.csr_matrix((n - n_u,) * 2)]))
+
+    def matvec(x):
+        out = K_scaled @ x
+        out[:n_u] += scale_u * extra.matvec(scale_u * x[:n_u])
+        return out
+
+    return spla.LinearOperator(K_scaled.shape, matvec=matvec, dtype=float)
 
 
 def _relative(K: sp.csr_matrix, x: np.ndarray, rhs: np.ndarray) -> float:
