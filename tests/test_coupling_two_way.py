@@ -317,3 +317,28 @@ def test_macroscopic_viscosity_of_aligned_bundles():
     np.testing.assert_allclose(fiber[:, :, 0], np.broadcast_to(expected, (6, 4, 6, 6)),
                                rtol=1e-12, atol=1e-12 * np.abs(expected).max())  # fmt: skip
     assert not fiber[:, :, 1].any()
+
+
+def test_picard_iterations_take_the_coupling_hook():
+    """``picard_solve(coupling=...)`` (the hook :class:`FlowSolver` passes the coupled
+    model's operator through) adds the bundles' operator and force (here with tension in
+    the chains, so that their force is not small) and gives the coupled direct solution
+    (1e-8); the result keeps the operator."""
+    from smcsim.flow.momentum import WarmStart, picard_solve
+    from smcsim.rheology.friction import friction_law
+
+    layout, _, system, operator = coupled_problem()
+    coupled = replace(system, f=system.f + operator.force())
+    u_ref, p_ref, _, _ = solve(coupled, extra=operator, method="direct")
+    assert np.abs(operator.force()).max() > 1e-3 * np.abs(coupled.f).max()
+    result = picard_solve(
+        layout, SPEED, np.full(layout.shape, 300.0), viscosity=lambda T, rate: np.full_like(T, ETA),
+        friction=friction_law("hydrodynamic", coefficient=3e6),
+        side_friction=friction_law("free_slip"), body_force=None, fiber_viscosity=None,
+        outflow=None, compressibility=None, eos_pressure=None, rtol=1e-12, method="direct",
+        tolerance=1e-6, iterations=3, warm=WarmStart(),
+        coupling=lambda layout_, eta, speed: operator,
+    )  # fmt: skip
+    assert result.extra is operator
+    assert np.abs(result.u - u_ref).max() < 1e-8 * np.abs(u_ref).max()
+    assert np.abs(result.p - p_ref).max() < 1e-8 * np.abs(p_ref).max()

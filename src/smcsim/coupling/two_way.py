@@ -46,6 +46,7 @@ from smcsim.analysis.mapping import map_to_grid
 from smcsim.bundles.chains import solve_chains
 from smcsim.bundles.data import Bundles
 from smcsim.bundles.drag import ResistanceLaw, node_drag_matrices, resistance_law
+from smcsim.bundles.flows import Flow
 from smcsim.core import validate
 from smcsim.flow.layout import Layout
 from smcsim.flow.stokes import fiber_viscosity_matrix
@@ -57,6 +58,7 @@ __all__ = [
     "FRACTION_CAP",
     "CellBasis",
     "ChainResponse",
+    "CoupledSample",
     "TwoWayOperator",
     "cell_average_matrix",
     "kernel_lengths",
@@ -281,7 +283,8 @@ class ChainResponse:
     """The bundles' linear response in one step (module docstring): chains ``offsets``
     (B + 1,), ``nodes`` (N, 3) m, node drag ``drag`` (N, 3, 3) N s/m, segment
     ``rest_length`` (S,) m, bundle ``axial_stiffness`` (B,) N and the step ``dt`` s of the
-    implicit truss ``K``."""
+    implicit truss ``K``; ``viscosity`` (N,) Pa s the paste viscosity at the nodes the
+    drag was computed with (if known)."""
 
     offsets: NDArray[np.int64]
     nodes: NDArray[np.float64]
@@ -289,6 +292,7 @@ class ChainResponse:
     rest_length: NDArray[np.float64]
     axial_stiffness: NDArray[np.float64]
     dt: float
+    viscosity: NDArray[np.float64] | None = None
 
     @classmethod
     def from_bundles(
@@ -312,7 +316,8 @@ class ChainResponse:
             np.asarray(viscosity, dtype=float), bundles.node_count, law,
         )  # fmt: skip
         return cls(bundles.offsets, np.asarray(nodes, dtype=float), drag, bundles.rest_length,
-                   bundles.youngs_modulus * bundles.area, float(dt))  # fmt: skip
+                   bundles.youngs_modulus * bundles.area, float(dt),
+                   np.asarray(viscosity, dtype=float))  # fmt: skip
 
     def velocities(self, rhs: NDArray[np.float64], tension: bool = True) -> NDArray[np.float64]:
         """``(D + K)^-1 (rhs + T)`` (N, 3) m/s (``T`` only with ``tension``)."""
@@ -355,6 +360,19 @@ class TwoWayOperator:
         """``S^T C S u`` (n_u,) N for face velocities ``u`` (n_u,) m/s."""
         x = (self.basis.matrix @ u).reshape(-1, 3)
         return self.basis.matrix.T @ self.chains.apply(x).ravel()
+
+    def drag(self, u: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Node velocities (N, 3) m/s and drag on the bundles (N, 3) N for the face
+        velocities ``u`` (n_u,) m/s (truss forces included, no other node forces)."""
+        return self.chains.drag_forces(self.basis.sample(u), np.zeros_like(self.basis.offset))
+
+    def mold_force(self, u: NDArray[np.float64]) -> float:
+        """The bundles' share (N) of the force on the upper mold for ``u`` (n_u,) m/s: what
+        their reaction passes to it through the cells under it
+        (:meth:`CellBasis.upper_mold_force`); with the paste's
+        (:meth:`smcsim.flow.stokes.StokesSystem.upper_mold_force`) the press power equals
+        the dissipation of paste and bundles."""
+        return self.basis.upper_mold_force(self.drag(u)[1])
 
     def force(self, forces: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """``-S^T F(u = 0)`` (n_u,) N: the reaction on the fluid of the drag on the
@@ -405,3 +423,35 @@ def macroscopic_viscosity(
     )  # fmt: skip
     out[held] = fiber_viscosity_matrix(V, eta)
     return out
+
+
+@dataclass(frozen=True, eq=False)
+class CoupledSample(Flow):
+    """The fluid of a two-way coupled solve as the bundle stepper's flow
+    (:class:`smcsim.bundles.flows.Flow`): at the nodes the operator was built at, the
+    velocity ``S u + s0`` of the solve's face velocities ``u`` and the paste viscosity
+    ``node_viscosity`` (N,) Pa s of its chains, so that the stepper's chain solve gives the
+    bundle velocities the momentum solve eliminated. ``viscosity`` is their median."""
+
+    viscosity: float
+    operator: TwoWayOperator
+    u: NDArray[np.float64]
+    node_viscosity: NDArray[np.float64]
+
+    @classmethod
+    def of(cls, operator: TwoWayOperator, u: NDArray[np.float64], node_viscosity):
+        node_viscosity = np.asarray(node_viscosity, dtype=float)
+        return cls(float(np.median(node_viscosity)), operator, np.asarray(u, float),
+                   node_viscosity)  # fmt: skip
+
+    def sample(self, points, radius, time):
+        points = np.asarray(points, dtype=float)
+        if points.shape != self.operator.chains.nodes.shape or not np.array_equal(
+            points, self.operator.chains.nodes
+        ):
+            raise ValueError(
+                "points: a two-way coupled flow is sampled at the nodes its operator was "
+                "built at (the bundles moved without a new momentum solve)"
+            )
+        basis = self.operator.basis
+        return basis.sample(self.u), self.node_viscosity, basis.weight_sum > 0

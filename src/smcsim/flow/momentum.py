@@ -14,7 +14,7 @@ changed by less than ``tolerance`` (relative to their maximum), or at the iterat
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -66,6 +66,7 @@ class PicardResult:
     viscosity: np.ndarray
     iterations: int
     converged: bool
+    extra: object | None = None
 
 
 def picard_solve(
@@ -87,6 +88,7 @@ def picard_solve(
     iterations: int,
     warm: WarmStart,
     fiber_relative: np.ndarray | None = None,
+    coupling: Callable | None = None,
 ) -> PicardResult:
     """Picard iterations of the momentum balance on ``layout`` with the upper mold closing
     at ``speed`` m/s (see the module docstring).
@@ -101,7 +103,11 @@ def picard_solve(
     linear solve (preconditioner) and at the end (fields). ``fiber_relative``
     (nx, ny, nz, 6, 6) is the fiber part of the viscosity tensor per unit paste viscosity
     (:meth:`smcsim.flow.fibers.FiberSuspension.relative_viscosity`): each iteration adds
-    it times the iteration's ``eta`` to ``fiber_viscosity``."""
+    it times the iteration's ``eta`` to ``fiber_viscosity``. ``coupling(layout, eta,
+    speed)`` (the two-way coupled bundles, :mod:`smcsim.coupling.two_way`) returns an
+    operator with ``matvec(u)`` and ``force()`` (n_u,) N, built for each iteration's
+    ``eta``: its force joins the right-hand side and its operator the velocity block
+    (applied matrix-free); the result keeps the last one as ``extra``."""
     nx, ny, _ = layout.shape
     shear_rate = np.zeros(layout.shape)
     slip_top = slip_bottom = np.zeros((nx, ny))
@@ -129,9 +135,13 @@ def picard_solve(
             compressibility=compressibility, eos_pressure=eos_pressure,
             fiber_viscosity=fiber,
         )  # fmt: skip
+        extra = None
+        if coupling is not None:
+            extra = coupling(layout, eta, speed)
+            system = replace(system, f=system.f + extra.force())
         u_new, p, report, warm.preconditioner = solve(
             system, method=method, rtol=rtol, initial=guess,
-            preconditioner=warm.preconditioner,
+            preconditioner=warm.preconditioner, extra=extra,
         )  # fmt: skip
         reports.append(report)
         guess = np.concatenate([u_new, p])
@@ -146,7 +156,7 @@ def picard_solve(
         if not linear_friction:
             slip_top, slip_bottom = secant_slip(friction, system, u)
     warm.fields = scatter(layout, u, p)
-    return PicardResult(system, u, p, reports, np.array(eta), count, converged)
+    return PicardResult(system, u, p, reports, np.array(eta), count, converged, extra)
 
 
 def compressibility_terms(

@@ -129,7 +129,9 @@ class FlowSolution:
     ``force`` on the upper mold (N), the system, the solver ``reports`` of all Picard
     iterations, the viscosity (nx, ny, nz) Pa s used, the number of Picard iterations and
     whether they converged (``False``: stopped at the cap ``picard_iterations`` before the
-    viscosity and the slip settled)."""
+    viscosity and the slip settled); ``extra`` the two-way coupled bundles' operator of the
+    solve (:class:`smcsim.coupling.two_way.TwoWayOperator`, None without), whose share of
+    the force on the upper mold ``force`` includes."""
 
     layout: Layout
     system: StokesSystem
@@ -140,6 +142,7 @@ class FlowSolution:
     viscosity: np.ndarray
     picard_iterations: int
     picard_converged: bool = True
+    extra: object | None = None
 
     @property
     def krylov_iterations(self) -> int:
@@ -256,6 +259,10 @@ class FlowSolver:
         self.orientation_transport = orientation_transport
         self._warm = WarmStart()  # the last solve's preconditioner and fields
         self._relative: tuple | None = None  # (orientation rows, their fiber viscosity)
+        self.coupling: Callable | None = None
+        """Two-way coupled bundles of the next solves: ``coupling(layout, eta, speed, dt)``
+        returns the operator :func:`smcsim.flow.momentum.picard_solve` adds (set and
+        cleared by the coupled model, :mod:`smcsim.simulation.coupled`)."""
 
     @property
     def cell_area(self) -> float:
@@ -298,18 +305,27 @@ class FlowSolver:
             compressibility, eos_pressure = compressibility_terms(
                 self.eos, self.reference_density, state.mass, layout, dt
             )
+        coupling = None
+        if self.coupling is not None:
+            step = self.coupling
+
+            def coupling(layout, eta, speed):
+                return step(layout, eta, speed, dt)
+
         picard = picard_solve(
             layout, speed, state.temperature, viscosity=self.viscosity,
             friction=self.friction, side_friction=self.side_friction, body_force=body_force,
             fiber_viscosity=fiber_viscosity, outflow=outflow, compressibility=compressibility,
             eos_pressure=eos_pressure, rtol=self.rtol, method=self.method,
             tolerance=self.picard_tolerance, iterations=self.picard_iterations, warm=self._warm,
-            fiber_relative=self._fiber_relative(state),
+            fiber_relative=self._fiber_relative(state), coupling=coupling,
         )  # fmt: skip
         force = picard.system.upper_mold_force(picard.u, picard.p)
+        if picard.extra is not None:
+            force += picard.extra.mold_force(picard.u)
         return FlowSolution(
             layout, picard.system, picard.u, picard.p, force, picard.reports, picard.viscosity,
-            picard.iterations, picard.converged,
+            picard.iterations, picard.converged, picard.extra,
         )  # fmt: skip
 
     def _fiber_relative(self, state: FlowState) -> np.ndarray | None:

@@ -1,4 +1,5 @@
-"""A 3D flow run that drives bundles as it goes (one-way: the fluid does not feel them).
+"""A 3D flow run with bundles in it: one-way (the flow drives them, the fluid does not feel
+them) or two-way (the bundles in the momentum solve).
 
 :class:`FlowBundlesModel` runs in the :class:`~smcsim.simulation.loop.Simulation` loop
 with a :class:`~smcsim.simulation.flow.FlowRunModel` and a
@@ -13,6 +14,15 @@ with a :class:`~smcsim.simulation.flow.FlowRunModel` and a
    sub-steps where the bundles' own step ``min(max_step, courant x thickness / fastest
    flow)`` is shorter than ``dt`` (``n`` is chosen again after each sub-step).
 
+Two-way (``[bundles] coupling = "two_way"``), step 1 is the implicit coupled solve of
+:mod:`smcsim.coupling.two_way` with the bundles at their nodes (the solver's coupling
+hook; the force on the upper mold includes the bundles' share), solved again at the
+bundles' step ``min(max_step, courant x thickness / fastest node)`` where that is shorter
+than the flow's; step 3 is one bundle step with the velocities that solve eliminated
+(:class:`~smcsim.coupling.two_way.CoupledSample`). Contacts and bending are not in the
+coupled solve yet and are refused; nodes at a mold are still projected back (their
+reaction is not in the mold force yet).
+
 The bundles come from the flow case's own ``[bundles]`` table
 (:class:`~smcsim.io.schema.bundles.CoupledBundlesConfig`; ``smcsim run`` runs such a case
 this way) or from a separate bundle case. The flow case sets the run: its end (final
@@ -25,7 +35,8 @@ homogeneous flow).
 
 The results folder holds both runs' files: ``history.csv`` (one row per flow step: the
 flow's columns, then the bundles' after their ``time_s``, with ``dt_s`` and ``steps``
-renamed ``bundle_dt_s`` (the last sub-step) and ``bundle_steps``), ``fields.pvd`` + VTU and
+renamed ``bundle_dt_s`` (the last sub-step) and ``bundle_steps``, and two-way
+:data:`TWO_WAY_COLUMNS`), ``fields.pvd`` + VTU and
 ``bundles.pvd`` + VTP at the flow case's output times (the same index), ``mapped.pvd``
 with ``[mapping] spacing``, the plots of both, ``summary.json`` (the flow's numbers and
 the bundles' under ``bundles``) and HDF5 checkpoints of both states (``restart=True``).
@@ -42,7 +53,9 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from smcsim.coupling.one_way import LiveFlow
+from smcsim.bundles.flows import Flow, MoldWalls
+from smcsim.coupling.one_way import LinearStroke, LiveFlow
+from smcsim.coupling.two_way import CellBasis, ChainResponse, CoupledSample, TwoWayOperator
 from smcsim.io.schema import BundleCase, BundleFlowConfig, CavityFlowCase
 from smcsim.simulation.bundles import (
     HISTORY_COLUMNS as BUNDLE_COLUMNS,
@@ -68,6 +81,10 @@ BUNDLE_RUN_KEYS = ("max_step", "courant", "seed", "inextensible", "bending", "re
 """The keys of the bundle case's ``[run]`` table a coupled run uses (the rest are the flow
 case's)."""
 RENAMED = {"dt_s": "bundle_dt_s", "steps": "bundle_steps"}
+TWO_WAY_COLUMNS = ("bundle_power_W", "bundle_mold_force_N")
+"""History columns a two-way run adds: the power the fluid gives the bundles (drag times
+the fluid velocity at the nodes: their drag dissipation and truss power) and the bundles'
+share of the force on the upper mold (in ``force_N``)."""
 BUNDLE_PREFIX = "bundles_"
 """Checkpoint names of the bundle state (the flow's keep their own names)."""
 
@@ -90,7 +107,7 @@ class _CoupledStep:
     the bundles' flow of that step."""
 
     flow: Any
-    live: LiveFlow
+    live: Flow
 
 
 def coupled_case(flow_case: CavityFlowCase, bundle_case: BundleCase) -> dict:
@@ -124,20 +141,24 @@ class FlowBundlesModel:
 
     history_every_step = True
 
-    def __init__(self, flow: FlowRunModel, bundles: BundleRunModel) -> None:
+    def __init__(self, flow: FlowRunModel, bundles: BundleRunModel, two_way: bool = False) -> None:
         self.flow = flow
         self.bundles = bundles
+        self.two_way = bool(two_way)
         self.errors = flow.errors
         self.name = flow.name
         self.flow_columns = len(flow.columns)
         self.columns = flow.columns + tuple(RENAMED.get(name, name) for name in BUNDLE_COLUMNS[1:])
+        self.bundle_columns = len(BUNDLE_COLUMNS) - 1
+        if self.two_way:
+            self.columns += TWO_WAY_COLUMNS
         self.stepper = bundles.model.stepper
         self.run = bundles.case.run
 
     def _split(self, rows: list[list[float]]) -> tuple[list, list]:
         """The flow's rows and the bundles' rows (``time_s`` first) of the history."""
-        n = self.flow_columns
-        return [row[:n] for row in rows], [[row[0], *row[n:]] for row in rows]
+        n, m = self.flow_columns, self.bundle_columns
+        return [row[:n] for row in rows], [[row[0], *row[n : n + m]] for row in rows]
 
     def initial_state(self) -> FlowBundlesState:
         return FlowBundlesState(self.flow.initial_state(), self.bundles.initial_state())
@@ -150,7 +171,11 @@ class FlowBundlesModel:
         self.bundles.open_outputs(out, restart_time)
 
     def prepare(self, state: FlowBundlesState, cap: float) -> _CoupledStep | None:
-        """The flow's solve at the state (None once the press stops) and its LiveFlow."""
+        """The flow's solve at the state (None once the press stops) and its LiveFlow;
+        two-way, the coupled solve with the bundles at their nodes, solved again at the
+        bundles' stable step where the step was longer (module docstring)."""
+        if self.two_way:
+            return self._prepare_two_way(state, cap)
         record = self.flow.prepare(state.flow, cap)
         if record is None:
             return None
@@ -161,10 +186,55 @@ class FlowBundlesModel:
         )  # fmt: skip
         return _CoupledStep(record, live)
 
+    def _operator(self, nodes, layout, eta, speed, dt) -> TwoWayOperator:
+        """The bundles at ``nodes`` in the momentum solve on ``layout`` (the solver's
+        coupling hook): their basis on its fluid cells and their chains' response over
+        ``dt`` s in the paste of viscosity ``eta`` (nx, ny, nz) Pa s."""
+        stepper = self.stepper
+        basis = CellBasis.build(
+            layout, self.flow.model.grid.origin, nodes, stepper.kernel_length, speed
+        )
+        viscosity = basis.node_viscosity(np.asarray(eta)[layout.fluid])
+        chains = ChainResponse.from_bundles(stepper.bundles, nodes, viscosity, dt, stepper.law)
+        return TwoWayOperator(basis, chains)
+
+    def _prepare_two_way(self, state: FlowBundlesState, cap: float) -> _CoupledStep | None:
+        solver = self.flow.model.solver
+        nodes = state.bundles.bundles.nodes
+        solver.coupling = lambda layout, eta, speed, dt: self._operator(
+            nodes, layout, eta, speed, dt
+        )
+        try:
+            record = self.flow.prepare(state.flow, cap)
+            if record is None:
+                return None
+            velocities, _ = record.solution.extra.drag(record.solution.u)
+            fastest = float(np.max(np.linalg.norm(velocities, axis=1), initial=0.0))
+            thickness = float(self.stepper.bundles.thickness.min())
+            stable = min(self.run.max_step, np.inf if fastest == 0 else
+                         self.run.courant * thickness / fastest)  # fmt: skip
+            if stable < record.dt * (1.0 - 1e-9):
+                record = self.flow.prepare(state.flow, stable)
+        finally:
+            solver.coupling = None
+        operator = record.solution.extra
+        flow = state.flow.flow
+        sample = CoupledSample.of(operator, record.solution.u, operator.chains.viscosity)
+        walls = MoldWalls(sample, self.flow.model.mold,
+                          LinearStroke(flow.time, flow.stroke, record.speed))  # fmt: skip
+        return _CoupledStep(record, walls)
+
     def history_row(self, state: FlowBundlesState, record: _CoupledStep) -> list[float]:
         flow = self.flow.history_row(state.flow, record.flow)
         bundles = self.bundles.history_row(state.bundles, None)
-        return [*flow, *bundles[1:]]
+        row = [*flow, *bundles[1:]]
+        if self.two_way:
+            solution = record.flow.solution
+            operator = solution.extra
+            _, drag = operator.drag(solution.u)
+            power = float(np.sum(operator.basis.sample(solution.u) * drag))
+            row += [power, operator.basis.upper_mold_force(drag)]
+        return row
 
     def finished(self, state: FlowBundlesState, record: _CoupledStep) -> bool:
         return self.flow.finished(state.flow, record.flow)
@@ -184,6 +254,10 @@ class FlowBundlesModel:
         end = self.flow.time(flow)
         self.stepper.flow = record.live
         bundles = state.bundles
+        if self.two_way:  # one step: the velocities the coupled solve eliminated
+            bundles = self.bundles.advance(bundles, end - bundles.bundles.time)
+            bundles = replace(bundles, bundles=replace(bundles.bundles, time=end))
+            return FlowBundlesState(flow, bundles)
         while True:
             remaining = end - bundles.bundles.time
             longest = min(
@@ -234,11 +308,23 @@ class FlowBundlesModel:
 
 
 def build_flow_bundles_model(
-    flow_case: CavityFlowCase, bundle_case: BundleCase
+    flow_case: CavityFlowCase, bundle_case: BundleCase, two_way: bool = False
 ) -> FlowBundlesModel:
-    """The coupled model of a flow case and a bundle case (module docstring). Raises
-    :class:`FlowBundlesRunError` for ``[macro] enabled`` and for bundles with a node that
-    has no fluid cell of the initial state within one segment length."""
+    """The coupled model of a flow case and a bundle case (module docstring), ``two_way``
+    or one way. Raises :class:`FlowBundlesRunError` for ``[macro] enabled``, for bundles
+    with a node that has no fluid cell of the initial state within one segment length, and,
+    two-way, for contacts or bending (not in the coupled solve yet)."""
+    if two_way:
+        if bundle_case.interaction.enabled:
+            raise FlowBundlesRunError(
+                "bundles.interaction.enabled = true: contacts are not part of the two-way "
+                'coupled solve yet (expected enabled = false, or coupling = "one_way")'
+            )
+        if bundle_case.run.bending:
+            raise FlowBundlesRunError(
+                "bundles.run.bending = true: bending is not part of the two-way coupled "
+                'solve yet (expected bending = false, or coupling = "one_way")'
+            )
     if bundle_case.macro.enabled:
         raise FlowBundlesRunError(
             "macro.enabled = true: the macro comparison needs a homogeneous flow, and the "
@@ -257,7 +343,7 @@ def build_flow_bundles_model(
             "have no cell full of SMC within one segment length at t = 0 (expected the "
             "bundles inside the charge)"
         )
-    return FlowBundlesModel(FlowRunModel(flow_model), BundleRunModel(bundle_model))
+    return FlowBundlesModel(FlowRunModel(flow_model), BundleRunModel(bundle_model), two_way)
 
 
 def run_flow_with_bundles(
@@ -287,10 +373,11 @@ def run_flow_with_bundles(
                 "[[bundles.line]])"
             )
         bundle_case = flow_case.bundles.bundle_case(flow_case.name)
+    two_way = flow_case.bundles is not None and flow_case.bundles.coupling == "two_way"
     run = flow_case.run
     with threadpool_limits(limits=1, user_api="blas"):
         simulation = Simulation(
-            build_flow_bundles_model(flow_case, bundle_case), Path(out),
+            build_flow_bundles_model(flow_case, bundle_case, two_way), Path(out),
             coupled_case(flow_case, bundle_case), output_interval=flow_case.output.interval,
             checkpoint_interval=flow_case.output.checkpoint_interval, end_time=run.end_time,
             max_steps=run.max_steps, restart=restart, progress=progress,

@@ -277,13 +277,16 @@ def _check_bundle_fits(index: int, stack: BundleStackConfig) -> None:
 
 
 class CoupledBundlesConfig(Table):
-    """Bundles that a 3D flow case drives as it runs (``[bundles]`` of a flow case; one
-    way, the SMC does not feel them; :mod:`smcsim.simulation.coupled`):
-    ``[[bundles.line]]`` and ``[[bundles.stack]]`` as ``[[line]]`` and ``[[stack]]`` of a
-    bundle case, ``[bundles.interaction]``, ``[bundles.mapping]`` and ``[bundles.run]``,
-    the bundles' step control (sub-steps within each flow step). The flow case sets the
-    end of the run and the outputs."""
+    """Bundles that a 3D flow case drives as it runs (``[bundles]`` of a flow case;
+    :mod:`smcsim.simulation.coupled`): ``[[bundles.line]]`` and ``[[bundles.stack]]`` as
+    ``[[line]]`` and ``[[stack]]`` of a bundle case, ``[bundles.interaction]``,
+    ``[bundles.mapping]`` and ``[bundles.run]``, the bundles' step control (sub-steps
+    within each flow step). ``coupling``: ``one_way`` (the SMC does not feel the bundles)
+    or ``two_way`` (the bundles in the momentum solve, implicit: the flow step is also
+    limited by the bundles' Courant step; contacts and bending are not coupled yet and are
+    refused). The flow case sets the end of the run and the outputs."""
 
+    coupling: Literal["one_way", "two_way"] = "one_way"
     line: list[BundleLineConfig] = Field(default_factory=list)
     stack: list[BundleStackConfig] = Field(default_factory=list)
     interaction: InteractionConfig = Field(default_factory=InteractionConfig)
