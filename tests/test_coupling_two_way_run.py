@@ -21,12 +21,14 @@ def _cases(**overrides):
     return flow_case, flow_case.bundles.bundle_case(flow_case.name)
 
 
-def test_the_bundles_move_with_the_velocities_the_coupled_solve_eliminated():
+@pytest.mark.parametrize("drag_aspect", ["segment", "bundle"])
+def test_the_bundles_move_with_the_velocities_the_coupled_solve_eliminated(drag_aspect):
     """One step of linear_compression_bundles two-way: the bundle stepper, sampling the
     coupled solve, moves every node by dt times the chain velocities that the momentum
     solve eliminated (1e-12 of the largest move); the step's force includes the bundles'
-    share at the upper mold, and their drag spread back is the solve's bundle force."""
-    flow_case, bundle_case = _cases()
+    share at the upper mold, and their drag spread back is the solve's bundle force; with
+    either drag aspect ratio (the operator's chains take the stepper's)."""
+    flow_case, bundle_case = _cases(**{"bundles.run.drag_aspect": drag_aspect})
     model = build_flow_bundles_model(flow_case, bundle_case, two_way=True)
     state = model.initial_state()
     record = model.prepare(state, np.inf)
@@ -122,3 +124,45 @@ def test_the_solver_hands_the_coupling_its_step_and_adds_its_mold_force():
     assert calls == [(plain.layout.velocity_size, 1.0e5, SPEED, 0.01)]
     assert coupled.force == pytest.approx(plain.force + 123.0, rel=1e-12)
     np.testing.assert_allclose(coupled.u, plain.u, rtol=1e-9, atol=1e-15)
+
+
+@pytest.fixture(scope="module")
+def dbs_against_references(tmp_path_factory):
+    """The force of linear_compression_dbs over that of the paste (linear_compression_3d)
+    and of the macroscopic model at 1 % (linear_compression_3d_fibers), at the DBS run's
+    times from 0.25 s on (after the compressible start-up); about a minute."""
+    from smcsim.simulation.flow import run_flow_case
+
+    out = tmp_path_factory.mktemp("dbs")
+    quiet = {"output.interval": 100.0}
+    dbs = run_flow_with_bundles(load_case("linear_compression_dbs", quiet), None, out / "dbs")
+    paste = run_flow_case(load_case("linear_compression_3d", quiet), out / "paste")
+    macro = run_flow_case(
+        load_case("linear_compression_3d_fibers", quiet | {"fibers.volume_fraction": 0.01}),
+        out / "macro",
+    )
+    time, force = dbs.column("time_s"), dbs.column("force_N")
+    later = time >= 0.25
+    return {
+        name: force[later] / np.interp(time[later], run.column("time_s"), run.column("force_N"))
+        for name, run in (("paste", paste), ("macro", macro))
+    }
+
+
+@pytest.mark.slow
+def test_dbs_force_is_about_three_times_the_paste(dbs_against_references):
+    """Thesis 5.2.3 (Fig. 5.16): at 1 % the bundles raise the force to about three times
+    the matrix force; measured 2.68 - 2.96 (drag_aspect = "bundle"; each segment with the
+    drag of its own length gives 4.2 - 4.7)."""
+    ratio = dbs_against_references["paste"]
+    assert np.all(ratio > 2.5) and np.all(ratio < 3.5), (ratio.min(), ratio.max())
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured 1.14 - 1.22 times the macroscopic model")
+def test_dbs_force_within_10_percent_of_the_macroscopic_model(dbs_against_references):
+    """The issue's requirement at 1 %: within 10 % of the macroscopic 3D model (thesis Fig.
+    5.16). Not met: 14 - 22 % above it (drag_aspect = "bundle"; 79 - 91 % with each
+    segment's own drag)."""
+    ratio = dbs_against_references["macro"]
+    assert np.all(np.abs(ratio - 1.0) < 0.10), (ratio.min(), ratio.max())

@@ -116,3 +116,47 @@ def test_slender_body_law_is_the_prolate_spheroid_asymptote(p):
     tolerance = np.log(p) / p**2
     assert law.parallel(p) == pytest.approx(k_par, rel=tolerance)
     assert law.perpendicular(p) == pytest.approx(k_perp, rel=tolerance)
+
+
+def test_bundle_aspect_drag_of_a_straight_chain_is_the_whole_cylinder_friction():
+    """``drag_aspect = "bundle"``: a straight chain of 10 segments (l = 2.5 mm, R = 0.1 mm,
+    a 25 mm bundle, p = 125) moved through resting paste along and across its axis has the
+    published friction of the whole cylinder, ``2 pi eta L / (ln p + gamma_par(p))`` and
+    ``4 pi eta L / (ln p + gamma_perp(p))`` (1e-12); the chain of independent segments
+    (``"segment"``, the default) resists 1.93 times as much along its axis and 1.68 times
+    across it. Unequal segments share the bundle's resistance in proportion to their
+    length."""
+    from smcsim.bundles.data import Bundles
+    from smcsim.bundles.stepping import bundle_lengths
+
+    n, l, R, eta = 10, 2.5e-3, 0.1e-3, 1.0e5
+    L = n * l
+    nodes = np.column_stack([np.arange(n + 1) * l, np.zeros(n + 1), np.zeros(n + 1)])
+    bundles = Bundles(
+        nodes=nodes,
+        offsets=np.array([0, n + 1]),
+        rest_length=np.full(n, l),
+        width=2 * R,
+        thickness=2 * R,
+        area=np.pi * R**2,
+        youngs_modulus=72e9,
+    )
+    np.testing.assert_allclose(bundle_lengths(bundles), L, rtol=1e-15)
+    args = (np.arange(n), np.tile([1.0, 0.0, 0.0], (n, 1)), np.full(n, l), np.full(n, R),
+            np.full(n + 1, eta), n + 1, resistance_law("tirado"))  # fmt: skip
+    whole, _ = node_drag_matrices(*args, bundle_length=bundle_lengths(bundles))
+    own, _ = node_drag_matrices(*args)
+    p = L / (2.0 * R)
+    f_par = 2.0 * np.pi * eta * L / (np.log(p) - 0.207 + 0.980 / p - 0.133 / p**2)
+    f_perp = 4.0 * np.pi * eta * L / (np.log(p) + 0.839 + 0.185 / p + 0.233 / p**2)
+    np.testing.assert_allclose(np.diag(whole.sum(axis=0)), [f_par, f_perp, f_perp], rtol=1e-12)
+    ratio = np.diag(own.sum(axis=0)) / np.diag(whole.sum(axis=0))
+    np.testing.assert_allclose(
+        ratio, [1.93, 1.68, 1.68], rtol=5e-3
+    )  # by hand: 4.63 / 2.40, 5.67 / 3.38
+    uneven = np.array([1e-3, 4e-3])
+    two, _ = node_drag_matrices(np.array([0, 1]), np.tile([1.0, 0.0, 0.0], (2, 1)), uneven,
+                                np.full(2, R), np.full(3, eta), 3, resistance_law("tirado"),
+                                bundle_length=np.full(2, 5e-3))  # fmt: skip
+    share = np.array([two[0, 0, 0] * 2, two[2, 0, 0] * 2])  # end nodes: half a segment each
+    np.testing.assert_allclose(share / share.sum(), uneven / 5e-3, rtol=1e-12)

@@ -233,9 +233,10 @@ def test_force_follows_the_1d_model_with_the_same_fibers(tmp_path, fraction):
     """The built-in linear_compression_3d_fibers against the 1D model's
     linear_compression with the same fibers (thesis Fig. 5.16, macro curves): the force
     agrees within 3.5 % from 0.25 s (after the compressible start-up) to the end, and the
-    mean A_xx within 0.01. Measured: 0.8 - 3.1 % at 1 %, 1.9 - 3.3 % at 25 %; the paste
-    alone differs by 1.0 - 3.2 % on this grid (the front's sawtooth), so the target 3 % of
-    the issue is missed by 0.3 % at 0.5 s, where the paste's own difference peaks."""
+    mean A_xx within 0.01. Measured: 0.6 - 3.50 % at 1 %, 0.9 - 3.46 % at 25 %, the
+    largest at 0.33 s and 0.39 s, early in the compressible start-up (the same before and
+    after the merge rule of issue 16); the paste alone differs by 1.0 - 3.2 % on this grid
+    (the front's sawtooth), so the target 3 % of the issue is missed there."""
     from smcsim.simulation.rheometer import run_rheometer_case
 
     overrides = {"fibers.volume_fraction": fraction}

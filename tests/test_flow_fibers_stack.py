@@ -108,8 +108,8 @@ def resolutions(tmp_path_factory):
 def test_fibers_add_no_grid_dependence_to_the_force(resolutions):
     """Halving dx and dy changes the maximum force of ud_stack (2.5 % fibers) by no more
     than it changes that of the paste stack without fibers: the staggered fiber term adds
-    no grid dependence of its own (measured: ud_stack 207.1 -> 223.3 N, +7.8 %;
-    square_stack 118.4 -> 133.4 N, +12.6 %: the front of a stack squeezed from 15 to
+    no grid dependence of its own (measured: ud_stack 208.4 -> 224.6 N, +7.8 %;
+    square_stack 118.1 -> 133.8 N, +13.3 %: the front of a stack squeezed from 15 to
     5 mm is resolved by the in-plane cells)."""
     change = {
         name: resolutions[name, "fine"] / resolutions[name, "coarse"] - 1.0
@@ -121,11 +121,11 @@ def test_fibers_add_no_grid_dependence_to_the_force(resolutions):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="the issue's 3 %: the paste stack itself changes by 12.6 % between these grids",
+    reason="the issue's 3 %: the paste stack itself changes by 13.3 % between these grids",
 )
 def test_ud_stack_force_at_two_grid_resolutions(resolutions):
     """The issue's requirement: the maximum force of ud_stack at the two resolutions within
-    3 %. Not met (7.8 %), and not by the paste either (12.6 %): the grid dependence is the
+    3 %. Not met (7.8 %), and not by the paste either (13.3 %): the grid dependence is the
     front's, not the fibers' (see the test above)."""
     fine, coarse = resolutions["ud_stack", "fine"], resolutions["ud_stack", "coarse"]
     assert coarse == pytest.approx(fine, rel=0.03)

@@ -194,10 +194,24 @@ def _resistances(law: ResistanceLaw, lengths, radius) -> tuple[np.ndarray, np.nd
     )
 
 
-def perpendicular_resistance(law: ResistanceLaw, lengths, radius) -> NDArray[np.float64]:
+def _bundle_resistances(law: ResistanceLaw, lengths, radius, bundle_length):
+    """``k_par, k_perp`` (S,) of segments of ``lengths`` (m): of their own aspect ratio, or
+    (``bundle_length`` (S,) m given) their share of their bundle's."""
+    if bundle_length is None:
+        return _resistances(law, lengths, radius)
+    k_par, k_perp = _resistances(law, bundle_length, radius)
+    share = np.asarray(lengths, dtype=float) / np.asarray(bundle_length, dtype=float)
+    return k_par * share, k_perp * share
+
+
+def perpendicular_resistance(
+    law: ResistanceLaw, lengths, radius, bundle_length=None
+) -> NDArray[np.float64]:
     """``6 pi R k_perp(rp)`` (m) per segment: its drag across its axis per unit viscosity
-    and relative speed, ``rp = l / (2 R)``."""
-    return 6.0 * np.pi * np.asarray(radius, dtype=float) * _resistances(law, lengths, radius)[1]
+    and relative speed, ``rp = l / (2 R)`` (or its share of its bundle's,
+    :func:`node_drag_matrices`)."""
+    k_perp = _bundle_resistances(law, lengths, radius, bundle_length)[1]
+    return 6.0 * np.pi * np.asarray(radius, dtype=float) * k_perp
 
 
 def node_drag_matrices(
@@ -208,6 +222,7 @@ def node_drag_matrices(
     viscosity: NDArray[np.float64],
     node_count: int,
     law: ResistanceLaw,
+    bundle_length: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Node drag matrices ``D_n = sum_{s at n} 3 pi R_s eta_n K_s`` (N s/m), (N, 3, 3), and
     the segment perpendicular resistance ``6 pi R_s k_perp`` (m) per unit viscosity, (S,).
@@ -220,8 +235,16 @@ def node_drag_matrices(
         viscosity: (N,) paste viscosity at the nodes (Pa s).
         node_count: N.
         law: the resistance law.
+        bundle_length: (S,) length (m) of the bundle each segment belongs to, or None.
+            [smcsim choice, ``drag_aspect = "bundle"``] With it a segment takes its share
+            ``l / L`` of the resistance of the whole bundle, ``k(L / 2R) l / L``, instead of
+            that of a cylinder of its own length, ``k(l / 2R)``: the resistance per length
+            of a slender body falls with the logarithm of its whole aspect ratio (the
+            segments of one bundle screen each other), so a chain of independent
+            segments resists more than the bundle (Tirado: 1.93 times along the axis and
+            1.68 times across it for 10 segments of rp 12.5).
     """
-    k_par, k_perp = _resistances(law, lengths, radius)
+    k_par, k_perp = _bundle_resistances(law, lengths, radius, bundle_length)
     drag = np.zeros((node_count, 3, 3))
     args = (segment_start, directions, radius, k_par, k_perp, np.ascontiguousarray(viscosity))
     with batch_threads(len(segment_start)):

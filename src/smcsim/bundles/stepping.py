@@ -43,7 +43,17 @@ from smcsim.bundles.flows import Flow
 from smcsim.bundles.neighbours import SegmentNeighbours
 from smcsim.core import validate
 
-__all__ = ["BundleState", "BundleStepper", "StepReport"]
+__all__ = ["DRAG_ASPECTS", "BundleState", "BundleStepper", "StepReport", "bundle_lengths"]
+
+
+DRAG_ASPECTS = ("segment", "bundle")
+"""Aspect ratio of a segment's drag: its own, or its bundle's (:class:`BundleStepper`)."""
+
+
+def bundle_lengths(bundles: Bundles) -> NDArray[np.float64]:
+    """Rest length (S,) m of the bundle each segment belongs to."""
+    first = bundles.offsets[:-1] - np.arange(bundles.bundle_count)
+    return np.add.reduceat(bundles.rest_length, first)[bundles.segment_bundle]
 
 
 @dataclass
@@ -81,6 +91,9 @@ class BundleStepper:
         bending: add the bending stiffness ``E I``, ``I = pi d_a d_b^3 / 64`` about the
             soft axis (:func:`~smcsim.bundles.chains.bending_forces`; [smcsim choice], off
             by default as in the thesis's thread-like bundles).
+        drag_aspect: ``"segment"`` (each segment resists as a cylinder of its own length)
+            or ``"bundle"`` (its share of its whole bundle's resistance,
+            :func:`~smcsim.bundles.drag.node_drag_matrices`).
         skin: Verlet skin of the contact candidates as a multiple of the largest bundle
             thickness (>= 0): pairs within ``reach + skin`` are stored and the list is
             rebuilt once a segment end moved more than ``skin / 2``; a step moves a node
@@ -97,8 +110,10 @@ class BundleStepper:
         inextensible: bool = False,
         bending: bool = False,
         skin: float = 2.0,
+        drag_aspect: str = "segment",
     ) -> None:
         validate.non_negative("BundleStepper.skin", skin, "m")
+        validate.one_of("BundleStepper.drag_aspect", drag_aspect, DRAG_ASPECTS)
         self.bundles = bundles
         self.flow = flow
         self.law = resistance_law(resistance) if isinstance(resistance, str) else resistance
@@ -119,6 +134,7 @@ class BundleStepper:
         self.segment_thickness = bundles.thickness[self.segment_bundle]
         self.node_thickness = bundles.thickness[self.node_bundle]
         self.kernel_length = self._kernel_length()
+        self.drag_length = None if drag_aspect == "segment" else bundle_lengths(bundles)
         self._sample: tuple | None = None  # (time, nodes, fluid sample) of the last state
         self.neighbours = None
         if contact_law is not None and bundles.segment_count > 1:
@@ -159,7 +175,9 @@ class BundleStepper:
             start = self.segment_start
             eta = 0.5 * (viscosity[start] + viscosity[start + 1])
             rest = self.bundles.rest_length
-            resistance = eta * perpendicular_resistance(self.law, rest, self.segment_radius)
+            resistance = eta * perpendicular_resistance(
+                self.law, rest, self.segment_radius, self.drag_length
+            )
             k = self.bending_stiffness[self.segment_bundle] / (2.0 * rest)
             step = min(step, float(np.min(rest**2 * resistance / (24.0 * k))))
         return step
@@ -206,6 +224,7 @@ class BundleStepper:
             viscosity,
             self.bundles.node_count,
             self.law,
+            self.drag_length,
         )
         return velocity, viscosity, drag, resistance, uncovered
 

@@ -302,18 +302,20 @@ class ChainResponse:
         viscosity: NDArray[np.float64],
         dt: float,
         law: str | ResistanceLaw = "tirado",
+        bundle_length: NDArray[np.float64] | None = None,
     ) -> ChainResponse:
         """The response of ``bundles`` at ``nodes`` (N, 3) m in paste of ``viscosity``
         (N,) Pa s at the nodes over a step ``dt`` s: the node drag of
         :func:`smcsim.bundles.drag.node_drag_matrices` with the resistance ``law`` (the
-        bundles' equivalent radius) and ``K`` of their ``E A``, as the bundle stepper."""
+        bundles' equivalent radius; ``bundle_length`` (S,) m: each segment's share of its
+        bundle's resistance) and ``K`` of their ``E A``, as the bundle stepper."""
         law = resistance_law(law) if isinstance(law, str) else law
         vectors = bundles.segment_vectors(nodes)
         lengths = np.linalg.norm(vectors, axis=1)
         radius = 0.5 * bundles.equivalent_diameter[bundles.segment_bundle]
         drag, _ = node_drag_matrices(
             bundles.segment_start, vectors / lengths[:, None], lengths, radius,
-            np.asarray(viscosity, dtype=float), bundles.node_count, law,
+            np.asarray(viscosity, dtype=float), bundles.node_count, law, bundle_length,
         )  # fmt: skip
         return cls(bundles.offsets, np.asarray(nodes, dtype=float), drag, bundles.rest_length,
                    bundles.youngs_modulus * bundles.area, float(dt),

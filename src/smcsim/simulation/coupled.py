@@ -28,8 +28,8 @@ The bundles come from the flow case's own ``[bundles]`` table
 this way) or from a separate bundle case. The flow case sets the run: its end (final
 gap, end time), output interval, checkpoint interval and steps. The bundle case supplies
 the bundles (``[[line]]``, ``[[stack]]``), ``[interaction]``, ``[mapping]`` and, of its
-``[run]`` table, ``max_step``, ``courant``, ``seed``, ``inextensible``, ``bending`` and
-``resistance``; its ``[flow]`` table, its ``end_time`` and ``max_steps`` and its
+``[run]`` table, ``max_step``, ``courant``, ``seed``, ``inextensible``, ``bending``,
+``resistance`` and ``drag_aspect``; its ``[flow]`` table, its ``end_time`` and ``max_steps`` and its
 ``[output]`` table are ignored, and ``[macro]`` is refused (the macro comparison needs a
 homogeneous flow).
 
@@ -77,7 +77,9 @@ __all__ = [
     "run_flow_with_bundles",
 ]
 
-BUNDLE_RUN_KEYS = ("max_step", "courant", "seed", "inextensible", "bending", "resistance")
+BUNDLE_RUN_KEYS = (
+    "max_step", "courant", "seed", "inextensible", "bending", "resistance", "drag_aspect",
+)  # fmt: skip
 """The keys of the bundle case's ``[run]`` table a coupled run uses (the rest are the flow
 case's)."""
 RENAMED = {"dt_s": "bundle_dt_s", "steps": "bundle_steps"}
@@ -195,7 +197,9 @@ class FlowBundlesModel:
             layout, self.flow.model.grid.origin, nodes, stepper.kernel_length, speed
         )
         viscosity = basis.node_viscosity(np.asarray(eta)[layout.fluid])
-        chains = ChainResponse.from_bundles(stepper.bundles, nodes, viscosity, dt, stepper.law)
+        chains = ChainResponse.from_bundles(
+            stepper.bundles, nodes, viscosity, dt, stepper.law, stepper.drag_length
+        )
         return TwoWayOperator(basis, chains)
 
     def _prepare_two_way(self, state: FlowBundlesState, cap: float) -> _CoupledStep | None:

@@ -126,7 +126,10 @@ class BundleStepConfig(Table):
     """The bundles' step control and model: largest step ``max_step`` (s), ``courant``
     (a node moves at most that fraction of the bundle thickness per step), generation
     ``seed``, ``inextensible`` bundles, ``bending`` stiffness (off: thread-like bundles
-    as in the thesis), drag ``resistance`` law."""
+    as in the thesis), drag ``resistance`` law and its ``drag_aspect``: ``segment`` (each
+    segment resists as a cylinder of its own length) or ``bundle`` (each takes its share of
+    the resistance of its whole bundle: the segments of a slender bundle screen each
+    other)."""
 
     max_step: PositiveFloat = 1.0e-3
     courant: Annotated[float, Field(gt=0.0, le=1.0)] = 0.25
@@ -134,6 +137,7 @@ class BundleStepConfig(Table):
     inextensible: bool = False
     bending: bool = False
     resistance: str = "tirado"
+    drag_aspect: Literal["segment", "bundle"] = "segment"
 
 
 class BundleRunConfig(BundleStepConfig):
