@@ -342,3 +342,31 @@ def test_picard_iterations_take_the_coupling_hook():
     assert result.extra is operator
     assert np.abs(result.u - u_ref).max() < 1e-8 * np.abs(u_ref).max()
     assert np.abs(result.p - p_ref).max() < 1e-8 * np.abs(p_ref).max()
+
+
+def test_stored_chain_elimination_equals_the_chain_solve():
+    """ChainFactors (the elimination of D + K done once, applied in every Krylov product)
+    gives exactly the numbers of solve_chains(tension=False) for random chains, drags and
+    right-hand sides, and is linear."""
+    from smcsim.bundles.chains import ChainFactors, solve_chains
+
+    rng = np.random.default_rng(0)
+    offsets = np.array([0, 5, 9, 15, 16])  # the last bundle: one node, no segment
+    nodes = np.cumsum(rng.normal(size=(16, 3)) * 1e-3, axis=0)
+    rest = np.concatenate([0.97 * np.linalg.norm(np.diff(nodes[a:b], axis=0), axis=1)
+                           for a, b in itertools.pairwise(offsets)])  # fmt: skip
+    M = rng.normal(size=(16, 3, 3))
+    drag = np.einsum("nij,nkj->nik", M, M) + np.eye(3)
+    axial = np.array([50.0, 2300.0, 10.0, 1.0])
+    factors = ChainFactors(offsets, nodes, drag, rest, axial, 0.01)
+    for _ in range(3):
+        rhs = rng.normal(size=(16, 3))
+        reference = solve_chains(offsets, nodes, drag, rhs, rest, axial, 0.01, tension=False)
+        np.testing.assert_array_equal(factors.solve(rhs), reference)
+    a, b = rng.normal(size=(2, 16, 3))
+    np.testing.assert_allclose(
+        factors.solve(2 * a + b),
+        2 * factors.solve(a) + factors.solve(b),
+        rtol=1e-12,
+        atol=1e-12 * np.abs(factors.solve(a)).max(),
+    )

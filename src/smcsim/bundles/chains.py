@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from smcsim._parallel import batch_threads
 from smcsim.core import validate
 
-__all__ = ["bending_forces", "enforce_lengths", "solve_chains"]
+__all__ = ["ChainFactors", "bending_forces", "enforce_lengths", "solve_chains"]
 
 
 @numba.njit(cache=True, inline="always")
@@ -177,6 +177,122 @@ def solve_chains(
             float(dt),
             bool(tension),
         )
+
+
+@numba.njit(parallel=True, cache=True)
+def _factor_chains(offsets, nodes, drag, rest_length, axial, dt):
+    """The block elimination of :func:`_solve_chains` without a right-hand side: per node
+    the inverse of its reduced diagonal block, the factor ``X_n``, and the truss
+    coupling ``k_n`` and direction ``p_n`` of the segment to the next node."""
+    count_all = nodes.shape[0]
+    diag = drag.copy()
+    coupling = np.zeros(count_all)
+    direction = np.zeros((count_all, 3))
+    factors = np.zeros((count_all, 3, 3))
+    inverses = np.zeros((count_all, 3, 3))
+    bundles = offsets.size - 1
+    for bundle in numba.prange(bundles):
+        first = offsets[bundle]
+        last = offsets[bundle + 1] - 1
+        for n in range(first, last):
+            segment = n - bundle
+            e0 = nodes[n + 1, 0] - nodes[n, 0]
+            e1 = nodes[n + 1, 1] - nodes[n, 1]
+            e2 = nodes[n + 1, 2] - nodes[n, 2]
+            length = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            p = (e0 / length, e1 / length, e2 / length)
+            modulus = axial[bundle] / rest_length[segment]
+            k = dt * modulus
+            coupling[n] = k
+            for a in range(3):
+                direction[n, a] = p[a]
+                for b in range(3):
+                    kpp = k * p[a] * p[b]
+                    diag[n, a, b] += kpp
+                    diag[n + 1, a, b] += kpp
+        block = np.empty((3, 3))
+        inverse = np.empty((3, 3))
+        for n in range(first, last + 1):
+            for a in range(3):
+                for b in range(3):
+                    block[a, b] = diag[n, a, b]
+            if n > first:
+                k = coupling[n - 1]
+                p = direction[n - 1]
+                for b in range(3):
+                    px = p[0] * factors[n - 1, 0, b] + p[1] * factors[n - 1, 1, b]
+                    px += p[2] * factors[n - 1, 2, b]
+                    for a in range(3):
+                        block[a, b] += k * p[a] * px
+            _inverse3_into(block, inverse)
+            for a in range(3):
+                for b in range(3):
+                    inverses[n, a, b] = inverse[a, b]
+            if n < last:
+                k = coupling[n]
+                p = direction[n]
+                for a in range(3):
+                    ip = inverse[a, 0] * p[0] + inverse[a, 1] * p[1] + inverse[a, 2] * p[2]
+                    for b in range(3):
+                        factors[n, a, b] = -k * ip * p[b]
+    return inverses, factors, coupling, direction
+
+
+@numba.njit(parallel=True, cache=True)
+def _solve_factored(offsets, inverses, factors, coupling, direction, rhs):
+    """Forward and back substitution of :func:`_factor_chains`' elimination for ``rhs``."""
+    velocities = np.zeros_like(rhs)
+    z = np.zeros_like(rhs)
+    bundles = offsets.size - 1
+    for bundle in numba.prange(bundles):
+        first = offsets[bundle]
+        last = offsets[bundle + 1] - 1
+        r = np.empty(3)
+        for n in range(first, last + 1):
+            for a in range(3):
+                r[a] = rhs[n, a]
+            if n > first:
+                k = coupling[n - 1]
+                p = direction[n - 1]
+                pz = p[0] * z[n - 1, 0] + p[1] * z[n - 1, 1] + p[2] * z[n - 1, 2]
+                for a in range(3):
+                    r[a] += k * p[a] * pz
+            _solve3_into(inverses[n], r, z, n)
+        for a in range(3):
+            velocities[last, a] = z[last, a]
+        for n in range(last - 1, first - 1, -1):
+            for a in range(3):
+                value = z[n, a]
+                for b in range(3):
+                    value -= factors[n, a, b] * velocities[n + 1, b]
+                velocities[n, a] = value
+    return velocities
+
+
+class ChainFactors:
+    """The block elimination of the chains' linear system ``(D + K) v = rhs`` of one step
+    (:func:`solve_chains` with ``tension=False``), done once and applied to many
+    right-hand sides (the two-way coupling applies it in every Krylov product).
+
+    Args: as :func:`solve_chains` (``offsets``, ``nodes``, ``drag``, ``rest_length``,
+    ``axial_stiffness``, ``dt``)."""
+
+    def __init__(self, offsets, nodes, drag, rest_length, axial_stiffness, dt: float) -> None:
+        validate.positive("dt", dt, "s")
+        self.offsets = np.ascontiguousarray(offsets, dtype=np.int64)
+        with batch_threads(len(nodes)):
+            self._parts = _factor_chains(
+                self.offsets, np.ascontiguousarray(nodes, dtype=float),
+                np.ascontiguousarray(drag, dtype=float),
+                np.ascontiguousarray(rest_length, dtype=float),
+                np.ascontiguousarray(axial_stiffness, dtype=float), float(dt),
+            )  # fmt: skip
+
+    def solve(self, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``(D + K)^-1 rhs`` (N, 3) m/s for ``rhs`` (N, 3) N."""
+        rhs = np.ascontiguousarray(rhs, dtype=float)
+        with batch_threads(len(rhs)):
+            return _solve_factored(self.offsets, *self._parts, rhs)
 
 
 @numba.njit(parallel=True, cache=True)

@@ -35,6 +35,7 @@ Shapes: N nodes, n_u face unknowns, n_p fluid cells. SI units: m, m/s, N, N s/m.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numba
 import numpy as np
@@ -43,7 +44,7 @@ from numpy.typing import NDArray
 
 from smcsim._parallel import batch_threads
 from smcsim.analysis.mapping import map_to_grid
-from smcsim.bundles.chains import solve_chains
+from smcsim.bundles.chains import ChainFactors, solve_chains
 from smcsim.bundles.data import Bundles
 from smcsim.bundles.drag import ResistanceLaw, node_drag_matrices, resistance_law
 from smcsim.bundles.flows import Flow
@@ -234,7 +235,17 @@ class CellBasis:
 
     def sample(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         """``S u + s0`` (N, 3) m/s: the fluid velocity at the points, ``u`` (n_u,) m/s."""
-        return (self.matrix @ u).reshape(-1, 3) + self.offset
+        return self.linear(u) + self.offset
+
+    def linear(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``S u`` (N, 3) m/s for ``u`` (n_u,): the cell velocities ``M u`` averaged with the
+        weights (``matrix`` holds the product; applied in two factors it reads each weight
+        once for the three components)."""
+        return self.weights @ (self.average @ u).reshape(-1, 3)
+
+    def adjoint(self, forces: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``S^T F`` (n_u,) for node vectors ``forces`` (N, 3)."""
+        return self.average.T @ (self.weights.T @ forces).ravel()
 
     def sample_cells(self, values: NDArray[np.float64]) -> NDArray[np.float64]:
         """Kernel average at the points of fluid-cell values (n_p,) or (n_p, c): (N,) or
@@ -260,7 +271,7 @@ class CellBasis:
         """Face forces ``-S^T F`` (n_u,) N on the fluid of the node forces ``F`` (N, 3) N
         that the fluid exerts on the bundles: the exact adjoint of :meth:`sample`."""
         forces = validate.array_shape("forces", forces, (self.size, 3))
-        return -(self.matrix.T @ forces.ravel())
+        return -self.adjoint(forces)
 
     def wall_forces(self, forces: NDArray[np.float64]) -> NDArray[np.float64]:
         """The part (3,) N of the bundles' reaction that the cells pass to wall faces (the
@@ -276,6 +287,18 @@ class CellBasis:
         bundles' reaction passes to the upper mold: half the z force of each cell under
         it."""
         return float(-(self.wall * self.cell_forces(forces).ravel()).sum())
+
+
+@numba.njit(parallel=True, cache=True)
+def _block_products(blocks, x):
+    """``blocks[n] @ x[n]`` (N, 3) for (N, 3, 3) ``blocks`` and (N, 3) ``x``."""
+    out = np.empty_like(x)
+    for n in numba.prange(x.shape[0]):
+        for a in range(3):
+            out[n, a] = (
+                blocks[n, a, 0] * x[n, 0] + blocks[n, a, 1] * x[n, 1] + blocks[n, a, 2] * x[n, 2]
+            )
+    return out
 
 
 @dataclass(frozen=True)
@@ -321,8 +344,17 @@ class ChainResponse:
                    bundles.youngs_modulus * bundles.area, float(dt),
                    np.asarray(viscosity, dtype=float))  # fmt: skip
 
+    @cached_property
+    def factors(self) -> ChainFactors:
+        """The elimination of ``D + K``, done once for all products."""
+        return ChainFactors(self.offsets, self.nodes, self.drag, self.rest_length,
+                            self.axial_stiffness, self.dt)  # fmt: skip
+
     def velocities(self, rhs: NDArray[np.float64], tension: bool = True) -> NDArray[np.float64]:
-        """``(D + K)^-1 (rhs + T)`` (N, 3) m/s (``T`` only with ``tension``)."""
+        """``(D + K)^-1 (rhs + T)`` (N, 3) m/s (``T`` only with ``tension``; without, the
+        stored elimination, the same numbers as :func:`solve_chains`)."""
+        if not tension:
+            return self.factors.solve(rhs)
         return solve_chains(
             self.offsets, self.nodes, self.drag, rhs, self.rest_length, self.axial_stiffness,
             self.dt, tension=tension,
@@ -330,7 +362,9 @@ class ChainResponse:
 
     def dragged(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """``D x`` (N, 3) N for node vectors ``x`` (N, 3) m/s."""
-        return np.einsum("nab,nb->na", self.drag, x)
+        x = np.ascontiguousarray(x, dtype=float)
+        with batch_threads(len(x)):
+            return _block_products(np.ascontiguousarray(self.drag), x)
 
     def apply(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """``C x = D x - D (D + K)^-1 D x`` (N, 3) N: the drag on the bundles when the fluid
@@ -360,8 +394,7 @@ class TwoWayOperator:
 
     def matvec(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         """``S^T C S u`` (n_u,) N for face velocities ``u`` (n_u,) m/s."""
-        x = (self.basis.matrix @ u).reshape(-1, 3)
-        return self.basis.matrix.T @ self.chains.apply(x).ravel()
+        return self.basis.adjoint(self.chains.apply(self.basis.linear(u)))
 
     def drag(self, u: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Node velocities (N, 3) m/s and drag on the bundles (N, 3) N for the face
