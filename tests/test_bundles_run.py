@@ -266,3 +266,28 @@ def test_squeeze_bundles_at_25_percent_match_the_thesis_contact_count(tmp_path):
     per_segment = 2.0 * history["contact_pairs"][1:] / segments
     assert np.all(np.abs(per_segment / (2 * 87120 / 37577) - 1) < 0.10)
     assert np.abs(history["A_xx"] - history["macro_A_xx"]).max() < 0.03
+
+
+def test_implicit_contact_scheme_runs_a_bundle_case(tmp_path):
+    """``[interaction] scheme = "implicit"`` reaches the stepper (none given: explicit in a
+    bundle run) and a random_stack run (its 10 % stack, 20 x 20 mm) with it finishes with
+    contacts counted; the touching partners at the start are the explicit scheme's (the
+    same positions). (Its 25 % stack of single segments, 115000 pairs among 17900
+    segments, takes 14 - 30 s per implicit step with any solver: a limit of the scheme.)"""
+    from smcsim.simulation.bundles import build_bundle_model
+
+    assert build_bundle_model(load_case("random_stack")).stepper.contact_scheme == "explicit"
+    stack = {"origin": [0.07, 0.0, 0.0], "size": [0.02, 0.02, 0.004], "length": 0.0025,
+             "elements": 1, "volume_fraction": 0.10, "area": 3.1416e-8}  # fmt: skip
+    overrides = {"interaction.scheme": "implicit", "run.max_steps": 3, "stack": [stack],
+                 "output.interval": 1e-4, "mapping.spacing": None}  # fmt: skip
+    case = load_case("random_stack", overrides)
+    assert build_bundle_model(case).stepper.contact_scheme == "implicit"
+    implicit = run_bundle_case(case, tmp_path / "implicit")
+    explicit = run_bundle_case(load_case("random_stack", overrides | {"interaction.scheme":
+                                                                      "explicit"}),
+                               tmp_path / "explicit")  # fmt: skip
+    first = [item["contacts_per_segment"] for item in implicit.summary["contact_statistics"]]
+    assert first == [item["contacts_per_segment"]
+                     for item in explicit.summary["contact_statistics"]]  # fmt: skip
+    assert _history(tmp_path / "implicit")["contact_pairs"][-1] > 0

@@ -5,7 +5,7 @@ Layers inside: ``data`` (structure of arrays), ``generation`` (5.1 - 5.3), ``dra
 (implicit truss), ``flows`` (prescribed flows) and ``stepping`` (one overdamped step).
 """
 
-from smcsim.bundles.contacts import ContactLaw, contact_forces
+from smcsim.bundles.contacts import ContactCoupling, ContactLaw, contact_couplings, contact_forces
 from smcsim.bundles.data import Bundles, concatenate, equivalent_diameter, straight_bundle
 from smcsim.bundles.drag import RESISTANCE_LAWS, grid_sample, grid_spread, resistance_law
 from smcsim.bundles.flows import (
@@ -18,13 +18,16 @@ from smcsim.bundles.flows import (
 from smcsim.bundles.generation import BundleSpec, generate_bundles
 from smcsim.bundles.neighbours import SegmentNeighbours
 from smcsim.bundles.stepping import BundleState, BundleStepper
+from smcsim.bundles.system import BundleSystem
 
 __all__ = [
     "RESISTANCE_LAWS",
     "BundleSpec",
     "BundleState",
     "BundleStepper",
+    "BundleSystem",
     "Bundles",
+    "ContactCoupling",
     "ContactLaw",
     "GridVelocitySequence",
     "PlanarElongation",
@@ -33,6 +36,7 @@ __all__ = [
     "SqueezeFlow",
     "UniaxialElongation",
     "concatenate",
+    "contact_couplings",
     "contact_forces",
     "equivalent_diameter",
     "generate_bundles",

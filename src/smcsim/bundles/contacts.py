@@ -57,7 +57,7 @@ clamping cases of neighbouring segments are unpredictable.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -69,9 +69,11 @@ from smcsim.core import validate
 
 __all__ = [
     "ClosestPoints",
+    "ContactCoupling",
     "ContactLaw",
     "ContactResult",
     "closest_points",
+    "contact_couplings",
     "contact_forces",
     "lubrication_gap",
 ]
@@ -379,6 +381,22 @@ def _acting_counts(pairs, gap, acting, chunk_start, segments):
 
 
 @njit(cache=True, inline="always")
+def _lubrication_coefficient(table, motion, viscosity, i, j, g, gap_star0, d1, d2):
+    """``eta A_c / G`` (N s/m) of the pair i, j at the gap g (5.25 - 5.41, module docstring)."""
+    cross = _cross(d1, d2)
+    a = _dot(d1, d1)
+    e = _dot(d2, d2)
+    length = math.sqrt(min(a, e))
+    sin_psi = math.sqrt(_dot(cross, cross) / (a * e))
+    d_a = min(motion[i, 7], motion[j, 7])
+    area = d_a * length if sin_psi * length <= d_a else d_a * d_a / sin_psi
+    d_b = abs(table[i, 7]) + abs(table[j, 7])
+    g_star = max(g / d_b, 0.0)
+    sheared_gap = d_b * (g_star + gap_star0 * math.exp(-g_star / gap_star0))
+    return 0.5 * (viscosity[i] + viscosity[j]) * area / sheared_gap
+
+
+@njit(cache=True, inline="always")
 def _pair_force(table, motion, viscosity, counts, st, p, i, j, g, law, dt):
     """``(s, t, f)``: closest-point parameters and the force (3-tuple, N) on segment i."""
     stiffness, friction, lubrication, gap_star0, interaction_range, velocity_scale = law
@@ -400,17 +418,7 @@ def _pair_force(table, motion, viscosity, counts, st, p, i, j, g, law, dt):
         normal = -min(stiffness, 1.0 / (dt * mobility_sum)) * g
         tangential = friction * normal / max(sliding, velocity_scale)
     if _lubricated(g, table, i, j, lubrication, interaction_range):
-        cross = _cross(d1, d2)
-        a = _dot(d1, d1)
-        e = _dot(d2, d2)
-        length = math.sqrt(min(a, e))
-        sin_psi = math.sqrt(_dot(cross, cross) / (a * e))
-        d_a = min(motion[i, 7], motion[j, 7])
-        area = d_a * length if sin_psi * length <= d_a else d_a * d_a / sin_psi
-        d_b = abs(table[i, 7]) + abs(table[j, 7])
-        g_star = max(g / d_b, 0.0)
-        sheared_gap = d_b * (g_star + gap_star0 * math.exp(-g_star / gap_star0))
-        tangential += 0.5 * (viscosity[i] + viscosity[j]) * area / sheared_gap
+        tangential += _lubrication_coefficient(table, motion, viscosity, i, j, g, gap_star0, d1, d2)
     tangential = min(tangential, 0.5 / mobility_sum)
     f = (
         normal * n[0] - tangential * dvt[0],
@@ -512,39 +520,31 @@ def closest_points(p1: ArrayLike, q1: ArrayLike, p2: ArrayLike, q2: ArrayLike) -
     return ClosestPoints(s.reshape(shape[:-1]), t.reshape(shape[:-1]), distance.reshape(shape[:-1]))
 
 
-def contact_forces(
-    nodes: ArrayLike,
-    velocities: ArrayLike,
-    segment_start: ArrayLike,
-    segment_bundle: ArrayLike,
-    width: ArrayLike,
-    thickness: ArrayLike,
-    viscosity: ArrayLike,
-    mobility: ArrayLike,
-    pairs: ArrayLike,
-    law: ContactLaw,
-    dt: float,
-) -> ContactResult:
-    """Contact forces of the candidate pairs (thesis 5.23 - 5.41, see the module docstring).
+class _PairPass(NamedTuple):
+    """The validated inputs and the gap pass of :func:`contact_forces` and
+    :func:`contact_couplings`."""
 
-    Parameters
-    ----------
-    nodes, velocities : (N, 3) node positions (m) and velocities (m/s).
-    segment_start : (S,) first node of each segment (its second node is the next one).
-    segment_bundle : (S,) bundle of each segment (segments of a bundle are consecutive).
-    width, thickness : (S,) cross-section width d_a and thickness d_b (m, > 0).
-    viscosity : (S,) paste viscosity at each segment (Pa s, >= 0).
-    mobility : (S,) segment mobility (m/(N s), > 0): velocity per force of the overdamped
-        step, used by the stability caps.
-    pairs : (P, 2) candidate segment pairs, e.g. from
-        :class:`~smcsim.bundles.neighbours.SegmentNeighbours`.
-    law : the contact parameters.
-    dt : time step (s, > 0).
+    nodes: NDArray[np.float64]
+    start: NDArray[np.int64]
+    pairs: NDArray[np.int64]
+    viscosity: NDArray[np.float64]
+    table: NDArray[np.float64]
+    motion: NDArray[np.float64]
+    gap: NDArray[np.float64]
+    st: NDArray[np.float64]
+    acting: NDArray[np.int32]
+    chunk_start: NDArray[np.int64]
+    touching: NDArray[np.int64]
+    parameters: tuple
+    dt: float
 
-    Returns
-    -------
-    ContactResult with the node forces (N, 3), the counts and the gap (P,) of every pair.
-    """
+
+def _pair_pass(
+    nodes, velocities, segment_start, segment_bundle, width, thickness, viscosity, mobility,
+    pairs, law, dt,
+) -> _PairPass:  # fmt: skip
+    """Validate the inputs of :func:`contact_forces` and find the gaps and closest points
+    of all pairs and the pairs that act."""
     nodes = validate.finite_array("nodes", nodes, ("N", 3), "m")
     velocities = validate.finite_array("velocities", velocities, nodes.shape, "m/s")
     start = validate.integer_array(
@@ -592,11 +592,59 @@ def contact_forces(
             )
         chunk_start = np.zeros(len(active) + 1, dtype=np.int64)
         np.cumsum(active, out=chunk_start[1:])
-        counts = _acting_counts(pairs, gap, acting, chunk_start, segments)
+    return _PairPass(
+        nodes, start, pairs, viscosity, table, motion, gap, st, acting, chunk_start, touching,
+        parameters, float(dt),
+    )  # fmt: skip
+
+
+def contact_forces(
+    nodes: ArrayLike,
+    velocities: ArrayLike,
+    segment_start: ArrayLike,
+    segment_bundle: ArrayLike,
+    width: ArrayLike,
+    thickness: ArrayLike,
+    viscosity: ArrayLike,
+    mobility: ArrayLike,
+    pairs: ArrayLike,
+    law: ContactLaw,
+    dt: float,
+) -> ContactResult:
+    """Contact forces of the candidate pairs (thesis 5.23 - 5.41, see the module docstring).
+
+    Parameters
+    ----------
+    nodes, velocities : (N, 3) node positions (m) and velocities (m/s).
+    segment_start : (S,) first node of each segment (its second node is the next one).
+    segment_bundle : (S,) bundle of each segment (segments of a bundle are consecutive).
+    width, thickness : (S,) cross-section width d_a and thickness d_b (m, > 0).
+    viscosity : (S,) paste viscosity at each segment (Pa s, >= 0).
+    mobility : (S,) segment mobility (m/(N s), > 0): velocity per force of the overdamped
+        step, used by the stability caps.
+    pairs : (P, 2) candidate segment pairs, e.g. from
+        :class:`~smcsim.bundles.neighbours.SegmentNeighbours`.
+    law : the contact parameters.
+    dt : time step (s, > 0).
+
+    Returns
+    -------
+    ContactResult with the node forces (N, 3), the counts and the gap (P,) of every pair.
+    """
+    pass_ = _pair_pass(
+        nodes, velocities, segment_start, segment_bundle, width, thickness, viscosity,
+        mobility, pairs, law, dt,
+    )  # fmt: skip
+    with batch_threads(len(pass_.pairs)):
+        counts = _acting_counts(
+            pass_.pairs, pass_.gap, pass_.acting, pass_.chunk_start, len(pass_.start)
+        )
         pair_force = _active_forces(
-            table, motion, viscosity, counts, pairs, gap, st, acting, chunk_start,
-            parameters, float(dt),
+            pass_.table, pass_.motion, pass_.viscosity, counts, pass_.pairs, pass_.gap,
+            pass_.st, pass_.acting, pass_.chunk_start, pass_.parameters, pass_.dt,
         )  # fmt: skip
+    nodes, start, pairs, gap, st = pass_.nodes, pass_.start, pass_.pairs, pass_.gap, pass_.st
+    segments, chunk_start, touching = len(start), pass_.chunk_start, pass_.touching
     forces, contacts = _scatter(len(nodes), segments, start, pairs, gap, st, pair_force)
     return ContactResult(
         forces=forces,
@@ -605,3 +653,244 @@ def contact_forces(
         touching_pairs=int(touching.sum()),
         gap=gap,
     )
+
+
+@njit(cache=True, inline="always")
+def _pair_terms(table, motion, viscosity, st, p, i, j, g, law, dt):
+    """``(n, c_t, c_n, f_n)`` of pair p for the implicit scheme (:func:`contact_couplings`):
+    unit normal (3-tuple), tangential coefficient (N s/m: lubrication plus the linearised
+    Coulomb friction), normal coefficient ``K_c dt`` (N s/m) and the normal force at the
+    step's start ``-K_c g`` (N) on segment i, all without the explicit scheme's caps."""
+    stiffness, friction, lubrication, gap_star0, interaction_range, velocity_scale = law
+    s, t = st[p, 0], st[p, 1]
+    p1 = (table[i, 0], table[i, 1], table[i, 2])
+    d1 = (table[i, 3], table[i, 4], table[i, 5])
+    p2 = (table[j, 0], table[j, 1], table[j, 2])
+    d2 = (table[j, 3], table[j, 4], table[j, 5])
+    n = _normal(_minus(_at(p1, d1, s), _at(p2, d2, t)), d1, d2)
+    dv = _minus(_velocity(motion, i, s), _velocity(motion, j, t))
+    dvn = _dot(dv, n)
+    dvt = (dv[0] - dvn * n[0], dv[1] - dvn * n[1], dv[2] - dvn * n[2])
+    sliding = math.sqrt(_dot(dvt, dvt))
+    normal = 0.0
+    c_n = 0.0
+    c_t = 0.0
+    if g <= 0.0:
+        normal = -stiffness * g
+        c_n = stiffness * dt
+        c_t = friction * normal / max(sliding, velocity_scale)
+    if _lubricated(g, table, i, j, lubrication, interaction_range):
+        c_t += _lubrication_coefficient(table, motion, viscosity, i, j, g, gap_star0, d1, d2)
+    return n, c_t, c_n, normal
+
+
+@njit(parallel=True, cache=True)
+def _coupling_terms(table, motion, viscosity, start, pairs, gap, st, acting, chunk_start, law, dt):
+    """Per acting pair (in the order of the chunk lists of :func:`_gaps`): its four nodes
+    (Q, 4), their weights (Q, 4), the unit normal (Q, 3), the tangential and normal
+    coefficients (Q,) and the normal force at the step's start (Q,)."""
+    total = chunk_start[-1]
+    nodes4 = np.empty((total, 4), dtype=np.int64)
+    weights = np.empty((total, 4))
+    normal = np.empty((total, 3))
+    c_t = np.empty(total)
+    c_n = np.empty(total)
+    f_n = np.empty(total)
+    for chunk in prange(chunk_start.shape[0] - 1):
+        first = chunk * _CHUNK
+        for q in range(chunk_start[chunk + 1] - chunk_start[chunk]):
+            p = first + acting[first + q]
+            out = chunk_start[chunk] + q
+            i, j = pairs[p, 0], pairs[p, 1]
+            n, ct, cn, fn = _pair_terms(table, motion, viscosity, st, p, i, j, gap[p], law, dt)
+            s, t = st[p, 0], st[p, 1]
+            nodes4[out, 0] = start[i]
+            nodes4[out, 1] = start[i] + 1
+            nodes4[out, 2] = start[j]
+            nodes4[out, 3] = start[j] + 1
+            weights[out, 0] = 1.0 - s
+            weights[out, 1] = s
+            weights[out, 2] = -(1.0 - t)
+            weights[out, 3] = -t
+            for k in range(3):
+                normal[out, k] = n[k]
+            c_t[out] = ct
+            c_n[out] = cn
+            f_n[out] = fn
+    return nodes4, weights, normal, c_t, c_n, f_n
+
+
+@njit(cache=True)
+def _coupling_apply(nodes4, weights, normal, c_t, c_n, x, scale_explicit, f_n):
+    """``L x`` (N, 3): per pair ``w_k B dv`` on its node k, ``dv = sum_l w_l x_l``,
+    ``B = c_t (I - n n) + c_n n n``; plus ``scale_explicit`` times the explicit normal forces
+    ``w_k f_n n``. Serial (race free, the same for any thread count)."""
+    out = np.zeros_like(x)
+    for q in range(nodes4.shape[0]):
+        dv0 = 0.0
+        dv1 = 0.0
+        dv2 = 0.0
+        for l in range(4):
+            w = weights[q, l]
+            m = nodes4[q, l]
+            dv0 += w * x[m, 0]
+            dv1 += w * x[m, 1]
+            dv2 += w * x[m, 2]
+        n0, n1, n2 = normal[q, 0], normal[q, 1], normal[q, 2]
+        dvn = dv0 * n0 + dv1 * n1 + dv2 * n2
+        ct = c_t[q]
+        along = (c_n[q] - ct) * dvn - scale_explicit * f_n[q]
+        b0 = ct * dv0 + along * n0
+        b1 = ct * dv1 + along * n1
+        b2 = ct * dv2 + along * n2
+        for k in range(4):
+            w = weights[q, k]
+            m = nodes4[q, k]
+            out[m, 0] += w * b0
+            out[m, 1] += w * b1
+            out[m, 2] += w * b2
+    return out
+
+
+@njit(cache=True)
+def _coupling_blocks(nodes4, weights, normal, c_t, c_n, node_count):
+    """The node-diagonal 3 x 3 blocks (N, 3, 3) of ``L``."""
+    out = np.zeros((node_count, 3, 3))
+    for q in range(nodes4.shape[0]):
+        for k in range(4):
+            for l in range(4):
+                if nodes4[q, k] != nodes4[q, l]:
+                    continue
+                ww = weights[q, k] * weights[q, l]
+                m = nodes4[q, k]
+                for a in range(3):
+                    for b in range(3):
+                        nn = normal[q, a] * normal[q, b]
+                        value = c_n[q] * nn - c_t[q] * nn + (c_t[q] if a == b else 0.0)
+                        out[m, a, b] += ww * value
+    return out
+
+
+@dataclass(frozen=True)
+class ContactCoupling:
+    """The contacts of one step in the implicit scheme (:func:`contact_couplings`): the
+    contact forces on the nodes are ``forces - L v`` for the node velocities v of the step.
+
+    ``L = sum_q (w_q w_q^T) (x) B_q`` (3N x 3N, symmetric positive semi-definite), per
+    acting pair q its four nodes ``nodes`` (Q, 4) with weights ``w = (1 - s, s, -(1 - t),
+    -t)`` (Q, 4) and ``B_q = c_t (I - n n) + c_n n n`` (``normal`` n (Q, 3), ``tangential``
+    c_t, ``normal_coefficient`` c_n (Q,) N s/m); ``forces`` (N, 3) N are the normal penalty
+    forces at the step's start. The counts are those of :class:`ContactResult`."""
+
+    nodes: NDArray[np.int64]
+    weights: NDArray[np.float64]
+    normal: NDArray[np.float64]
+    tangential: NDArray[np.float64]
+    normal_coefficient: NDArray[np.float64]
+    normal_force: NDArray[np.float64]
+    forces: NDArray[np.float64]
+    node_count: int
+    pair_count: int
+    contacts_per_segment: NDArray[np.int32]
+    touching_pairs: int
+    gap: NDArray[np.float64]
+
+    def _apply(self, x, scale_explicit: float) -> NDArray[np.float64]:
+        x = np.ascontiguousarray(x, dtype=float)
+        if x.shape != (self.node_count, 3):
+            raise ValueError(f"x must have shape ({self.node_count}, 3), got {x.shape}")
+        return _coupling_apply(
+            self.nodes, self.weights, self.normal, self.tangential, self.normal_coefficient,
+            x, scale_explicit, self.normal_force,
+        )  # fmt: skip
+
+    def apply(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``L x`` (N, 3) N for node velocities ``x`` (N, 3) m/s."""
+        return self._apply(x, 0.0)
+
+    def contact_forces(self, velocities: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The contact forces (N, 3) N on the nodes at the step's node ``velocities`` (N, 3)
+        m/s: ``forces - L v``."""
+        return -self._apply(velocities, 1.0)
+
+    def node_blocks(self) -> NDArray[np.float64]:
+        """The node-diagonal 3 x 3 blocks (N, 3, 3) N s/m of ``L``."""
+        return _coupling_blocks(
+            self.nodes, self.weights, self.normal, self.tangential, self.normal_coefficient,
+            self.node_count,
+        )  # fmt: skip
+
+    def matrix(self):
+        """``L`` as a scipy CSR matrix (3N, 3N), unknowns ordered node by node (x, y, z)."""
+        from scipy import sparse
+
+        w = self.weights
+        n = self.normal
+        eye = np.eye(3)
+        nn = n[:, :, None] * n[:, None, :]
+        block = (self.tangential[:, None, None] * (eye - nn)
+                 + self.normal_coefficient[:, None, None] * nn)  # fmt: skip
+        # (Q, 4, 4, 3, 3) entries w_k w_l B
+        values = w[:, :, None, None, None] * w[:, None, :, None, None] * block[:, None, None]
+        rows = 3 * self.nodes[:, :, None, None, None] + np.arange(3)[:, None]
+        cols = 3 * self.nodes[:, None, :, None, None] + np.arange(3)[None, :]
+        rows, cols = np.broadcast_arrays(rows, cols)
+        size = 3 * self.node_count
+        return sparse.csr_matrix((values.ravel(), (rows.ravel(), cols.ravel())), shape=(size, size))
+
+    def dissipation(self, velocities: NDArray[np.float64]) -> float:
+        """``v . L v`` (W): the power the implicit contact forces take from the bundles."""
+        v = np.asarray(velocities, dtype=float)
+        return float(np.sum(v * self.apply(v)))
+
+
+def contact_couplings(
+    nodes: ArrayLike,
+    velocities: ArrayLike,
+    segment_start: ArrayLike,
+    segment_bundle: ArrayLike,
+    width: ArrayLike,
+    thickness: ArrayLike,
+    viscosity: ArrayLike,
+    pairs: ArrayLike,
+    law: ContactLaw,
+    dt: float,
+) -> ContactCoupling:
+    """The contacts of the candidate pairs in the implicit scheme [smcsim choice]: the
+    tangential forces (lubrication 5.25 - 5.41 and Coulomb friction 5.24) and the normal
+    penalty (5.23) act on the node velocities of the step itself, so the bundles' system
+    becomes ``(D + K + L) v = D u + F`` (:mod:`smcsim.bundles.system`) and needs no cap.
+
+    - lubrication: ``-eta A_c dv_t / G`` with the step's sliding ``dv_t`` (no cap);
+    - Coulomb friction linearised about the last step's sliding speed ``|dv_t^0|``:
+      ``-mu f_n dv_t / max(|dv_t^0|, v_s)`` (at a steady sliding speed exactly 5.24, and a
+      sticking pair stays stuck instead of flipping its sign every step);
+    - normal penalty at the end of the step, linearised (backward Euler):
+      ``f_n = -K_c (g + dt n . dv) n`` with ``K_c`` the law's stiffness (no cap).
+
+    Arguments as :func:`contact_forces` without the mobility (the caps are gone);
+    ``velocities`` (N, 3) m/s are the last step's. Returns the
+    :class:`ContactCoupling`."""
+    ones = np.ones(np.shape(segment_start)[0] if np.ndim(segment_start) else 0)
+    pass_ = _pair_pass(
+        nodes, velocities, segment_start, segment_bundle, width, thickness, viscosity, ones,
+        pairs, law, dt,
+    )  # fmt: skip
+    with batch_threads(len(pass_.pairs)):
+        nodes4, weights, normal, c_t, c_n, f_n = _coupling_terms(
+            pass_.table, pass_.motion, pass_.viscosity, pass_.start, pass_.pairs, pass_.gap,
+            pass_.st, pass_.acting, pass_.chunk_start, pass_.parameters, pass_.dt,
+        )  # fmt: skip
+    node_count = len(pass_.nodes)
+    coupling = ContactCoupling(
+        nodes4, weights, normal, c_t, c_n, f_n, np.zeros((node_count, 3)), node_count,
+        int(pass_.chunk_start[-1]), np.zeros(len(pass_.start), dtype=np.int32),
+        int(pass_.touching.sum()), pass_.gap,
+    )  # fmt: skip
+    forces = -_coupling_apply(nodes4, weights, normal, c_t, c_n,
+                              np.zeros((node_count, 3)), 1.0, f_n)  # fmt: skip
+    touching = pass_.gap <= 0.0
+    contacts = np.zeros(len(pass_.start), dtype=np.int32)
+    np.add.at(contacts, pass_.pairs[touching, 0], 1)
+    np.add.at(contacts, pass_.pairs[touching, 1], 1)
+    return replace(coupling, forces=forces, contacts_per_segment=contacts)

@@ -15,7 +15,9 @@ Per step, at the positions ``x`` and time ``t``:
    enters as an explicit node force;
 5. nodes are kept inside the mold: the node centre lies at least half the bundle
    thickness from the lower and upper surfaces (a hard wall contact, [smcsim choice]:
-   a projection along z, exact for flat molds); optionally segments return to their
+   a projection along z, exact for flat molds; or, with ``wall_contact = "penalty"``, an
+   implicit penalty in the step's system whose reaction is reported,
+   :class:`~smcsim.bundles.system.WallCoupling`); optionally segments return to their
    rest lengths (inextensible bundles).
 
 The force of the fluid on the bundles, ``F_n = D_n (u_n - v_n)``, is kept for two-way
@@ -31,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smcsim.bundles.chains import bending_forces, enforce_lengths, solve_chains
-from smcsim.bundles.contacts import ContactLaw, contact_forces
+from smcsim.bundles.contacts import ContactCoupling, ContactLaw, contact_couplings, contact_forces
 from smcsim.bundles.data import Bundles
 from smcsim.bundles.drag import (
     ResistanceLaw,
@@ -41,13 +43,26 @@ from smcsim.bundles.drag import (
 )
 from smcsim.bundles.flows import Flow
 from smcsim.bundles.neighbours import SegmentNeighbours
+from smcsim.bundles.system import BundleSystem, WallCoupling
 from smcsim.core import validate
 
-__all__ = ["DRAG_ASPECTS", "BundleState", "BundleStepper", "StepReport", "bundle_lengths"]
+__all__ = [
+    "CONTACT_SCHEMES",
+    "DRAG_ASPECTS",
+    "WALL_CONTACTS",
+    "BundleState",
+    "BundleStepper",
+    "StepReport",
+    "bundle_lengths",
+]
 
 
 DRAG_ASPECTS = ("segment", "bundle")
 """Aspect ratio of a segment's drag: its own, or its bundle's (:class:`BundleStepper`)."""
+CONTACT_SCHEMES = ("explicit", "implicit")
+"""How the contact forces enter a step (:class:`BundleStepper`)."""
+WALL_CONTACTS = ("projection", "penalty")
+"""How the molds keep the nodes in (:class:`BundleStepper`)."""
 
 
 def bundle_lengths(bundles: Bundles) -> NDArray[np.float64]:
@@ -76,6 +91,14 @@ class StepReport:
     uncovered_nodes: int
     drag_force: NDArray[np.float64]
     max_length_error: float
+    contact_iterations: int = 0
+    """Conjugate-gradient iterations of the implicit contact system (0: none solved)."""
+    contact_power: float = 0.0
+    """Power (W) the implicit contacts' velocity terms take from the bundles, ``v . L v``."""
+    upper_wall_force: float = 0.0
+    """Force (N, pressing) of the nodes on the upper mold (wall penalty; 0 with projection)."""
+    lower_wall_force: float = 0.0
+    """Force (N, downwards) of the nodes on the lower mold (wall penalty)."""
 
 
 class BundleStepper:
@@ -98,6 +121,15 @@ class BundleStepper:
             thickness (>= 0): pairs within ``reach + skin`` are stored and the list is
             rebuilt once a segment end moved more than ``skin / 2``; a step moves a node
             at most ``courant`` thicknesses, so the default 2 rebuilds every few steps.
+        contact_scheme: ``"explicit"`` (step 3: the forces of the last step's velocities
+            with the stability caps of :mod:`smcsim.bundles.contacts`) or ``"implicit"``
+            (the tangential and normal forces act on the step's own velocities, no caps:
+            :func:`~smcsim.bundles.contacts.contact_couplings` and the coupled system of
+            :mod:`smcsim.bundles.system`).
+        wall_contact: ``"projection"`` (step 5: nodes moved back between the molds after
+            the step; the walls' reaction is lost) or ``"penalty"`` (the implicit penalty
+            of :class:`~smcsim.bundles.system.WallCoupling` with the contact law's
+            stiffness, or the default law's without contacts; its reaction is reported).
     """
 
     def __init__(
@@ -111,9 +143,15 @@ class BundleStepper:
         bending: bool = False,
         skin: float = 2.0,
         drag_aspect: str = "segment",
+        contact_scheme: str = "explicit",
+        wall_contact: str = "projection",
     ) -> None:
         validate.non_negative("BundleStepper.skin", skin, "m")
         validate.one_of("BundleStepper.drag_aspect", drag_aspect, DRAG_ASPECTS)
+        validate.one_of("BundleStepper.contact_scheme", contact_scheme, CONTACT_SCHEMES)
+        self.contact_scheme = contact_scheme
+        validate.one_of("BundleStepper.wall_contact", wall_contact, WALL_CONTACTS)
+        self.wall_contact = wall_contact
         self.bundles = bundles
         self.flow = flow
         self.law = resistance_law(resistance) if isinstance(resistance, str) else resistance
@@ -228,6 +266,51 @@ class BundleStepper:
         )
         return velocity, viscosity, drag, resistance, uncovered
 
+    def contact_coupling(
+        self, nodes: NDArray[np.float64], velocities: NDArray[np.float64],
+        viscosity: NDArray[np.float64], dt: float,
+    ) -> ContactCoupling | None:  # fmt: skip
+        """The implicit contacts of a step from ``nodes`` (N, 3) m with the last step's node
+        ``velocities`` (N, 3) m/s in paste of ``viscosity`` (N,) Pa s at the nodes over
+        ``dt`` s (None without contacts)."""
+        if self.neighbours is None:
+            return None
+        start = self.segment_start
+        candidates = self.neighbours.segment_pairs(
+            nodes[start], nodes[start + 1], self.segment_bundle, self.reach
+        )
+        return contact_couplings(
+            nodes, velocities, start, self.segment_bundle, self.segment_width,
+            self.segment_thickness, 0.5 * (viscosity[start] + viscosity[start + 1]),
+            candidates, self.contact_law, dt,
+        )  # fmt: skip
+
+    def wall_coupling(
+        self, nodes: NDArray[np.float64], time: float, dt: float, flow: Flow | None = None
+    ) -> WallCoupling | None:
+        """The wall penalty of a step from ``nodes`` (N, 3) m at ``time`` over ``dt`` s in
+        ``flow``'s molds (default the stepper's flow; None with projection or no walls)."""
+        if self.wall_contact != "penalty":
+            return None
+        flow = self.flow if flow is None else flow
+        start = flow.walls(nodes[:, 0], nodes[:, 1], time)
+        if start is None:
+            return None
+        _, upper = flow.walls(nodes[:, 0], nodes[:, 1], time + dt)
+        stiffness = (self.contact_law or ContactLaw()).stiffness
+        return WallCoupling.build(nodes, self.node_thickness, np.asarray(start[0], dtype=float),
+                                  np.asarray(upper, dtype=float), stiffness, dt)  # fmt: skip
+
+    def system(
+        self, nodes: NDArray[np.float64], drag: NDArray[np.float64], dt: float,
+        coupling: ContactCoupling | None, walls: WallCoupling | None = None,
+    ) -> BundleSystem:  # fmt: skip
+        """The bundles' linear system of a step (:class:`~smcsim.bundles.system.BundleSystem`)
+        at ``nodes`` with the node ``drag`` (N, 3, 3) N s/m, the implicit contacts and the
+        wall penalty."""
+        return BundleSystem(self.bundles.offsets, nodes, drag, self.bundles.rest_length,
+                            self.axial_stiffness, dt, coupling, walls=walls)  # fmt: skip
+
     def step(self, state: BundleState, dt: float) -> tuple[BundleState, StepReport]:
         """Advance ``state`` by ``dt`` (s); returns the new state and the step's report."""
         validate.positive("dt", dt, "s")
@@ -239,9 +322,16 @@ class BundleStepper:
                 self.bundles.offsets, nodes, self.bending_stiffness, self.bundles.rest_length
             )
             rhs += bending
-        pairs = touching = 0
+        pairs = touching = iterations = 0
         per_segment = None
-        if self.neighbours is not None:
+        power = 0.0
+        coupling = None
+        if self.neighbours is not None and self.contact_scheme == "implicit":
+            coupling = self.contact_coupling(nodes, state.velocities, viscosity, dt)
+            rhs += coupling.forces
+            pairs, touching = coupling.pair_count, coupling.touching_pairs
+            per_segment = coupling.contacts_per_segment
+        elif self.neighbours is not None:
             start = self.segment_start
             segment_viscosity = 0.5 * (viscosity[start] + viscosity[start + 1])
             candidates = self.neighbours.segment_pairs(
@@ -263,19 +353,33 @@ class BundleStepper:
             rhs += result.forces
             pairs, touching = result.pair_count, result.touching_pairs
             per_segment = result.contacts_per_segment
-        velocities = solve_chains(
-            self.bundles.offsets,
-            nodes,
-            drag,
-            rhs,
-            self.bundles.rest_length,
-            self.axial_stiffness,
-            dt,
-        )
+        walls = self.wall_coupling(nodes, state.time, dt)
+        upper_force = lower_force = 0.0
+        if walls is not None:
+            rhs += walls.forces
+        if coupling is not None or walls is not None:
+            system = self.system(nodes, drag, dt, coupling, walls)
+            velocities = system.velocities(rhs)
+            iterations = system.iterations[-1] if system.iterations else 0
+            power = 0.0 if coupling is None else coupling.dissipation(velocities)
+            if walls is not None:
+                upper_force = walls.upper_reaction(velocities)
+                lower_force = walls.lower_reaction(velocities)
+        else:
+            velocities = solve_chains(
+                self.bundles.offsets,
+                nodes,
+                drag,
+                rhs,
+                self.bundles.rest_length,
+                self.axial_stiffness,
+                dt,
+            )
         drag_force = np.einsum("nij,nj->ni", drag, velocity - velocities)
         new_nodes = nodes + dt * velocities
         time = state.time + dt
-        self._project_walls(new_nodes, time)
+        if walls is None:
+            self._project_walls(new_nodes, time)
         error = 0.0
         if self.inextensible:
             error = enforce_lengths(self.bundles.offsets, new_nodes, self.bundles.rest_length)
@@ -288,5 +392,9 @@ class BundleStepper:
             uncovered_nodes=uncovered,
             drag_force=drag_force,
             max_length_error=error,
+            contact_iterations=iterations,
+            contact_power=power,
+            upper_wall_force=upper_force,
+            lower_wall_force=lower_force,
         )
         return BundleState(time=time, nodes=new_nodes, velocities=new_velocities), report

@@ -211,7 +211,7 @@ def build_bundle_model(case: BundleCase, base: Path | None = None) -> BundleMode
     stepper = BundleStepper(
         bundles, flow, resistance=case.run.resistance, contact_law=_contact_law(case),
         inextensible=case.run.inextensible, bending=case.run.bending,
-        drag_aspect=case.run.drag_aspect,
+        drag_aspect=case.run.drag_aspect, contact_scheme=case.interaction.scheme or "explicit",
     )  # fmt: skip
     _, _, covered = flow.sample(bundles.nodes, stepper.kernel_length, 0.0)
     if not np.all(covered):

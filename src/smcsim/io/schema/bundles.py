@@ -112,7 +112,11 @@ class BundleStackConfig(_BundleShape):
 class InteractionConfig(Table):
     """Bundle-bundle interaction (thesis 5.23 - 5.41): ``enabled``, penalty ``stiffness``
     (N/m), Coulomb ``friction``, ``lubrication``, ``gap_star0`` (G0*), lubrication
-    ``interaction_range`` (multiple of the thickness)."""
+    ``interaction_range`` (multiple of the thickness) and the ``scheme``: ``explicit`` (the
+    forces of the last step's velocities, capped for stability), ``implicit`` (friction,
+    lubrication and penalty act on the step's own velocities, no caps: the bundles of a
+    step are one coupled system) or none: implicit in two-way coupled flow runs, explicit
+    otherwise."""
 
     enabled: bool = True
     stiffness: PositiveFloat | None = None
@@ -120,6 +124,7 @@ class InteractionConfig(Table):
     lubrication: bool = True
     gap_star0: PositiveFloat | None = None
     interaction_range: PositiveFloat | None = None
+    scheme: Literal["explicit", "implicit"] | None = None
 
 
 class BundleStepConfig(Table):
