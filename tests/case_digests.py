@@ -38,7 +38,7 @@ COMMANDS = {  # solver of the case -> smcsim command that runs it
     "bundles": "bundles",
     "patch": "patch",
 }
-IGNORED = {"wall_time_s", "smcsim_version", "setup_s", "solve_s"}
+IGNORED = {"wall_time_s", "smcsim_version", "setup_s", "solve_s", "bundles_s"}
 ROUNDING = 1e-14
 """Absolute difference of a summary number that is rounding (a mass change of 0 against
 2.2e-16 between a cold and a warm numba cache), on top of ``--rtol``."""

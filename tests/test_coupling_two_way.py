@@ -370,3 +370,77 @@ def test_stored_chain_elimination_equals_the_chain_solve():
         rtol=1e-12,
         atol=1e-12 * np.abs(factors.solve(a)).max(),
     )
+
+
+def dense_pair_operator(coupling, n):
+    """L (3N, 3N) assembled here from its definition: per pair sum_kl w_k w_l B on the
+    blocks of its nodes, B = c_t (I - n n) + c_n n n."""
+    L = np.zeros((3 * n, 3 * n))
+    for q in range(len(coupling.weights)):
+        normal = coupling.normal[q]
+        B = (coupling.tangential[q] * (np.eye(3) - np.outer(normal, normal))
+             + coupling.normal_coefficient[q] * np.outer(normal, normal))  # fmt: skip
+        for k in range(4):
+            for m in range(4):
+                a, b = coupling.nodes[q, k], coupling.nodes[q, m]
+                L[3 * a : 3 * a + 3, 3 * b : 3 * b + 3] += (
+                    coupling.weights[q, k] * coupling.weights[q, m] * B
+                )
+    return L
+
+
+def test_implicit_contacts_in_the_coupled_solve_match_a_dense_reference_and_balance_power():
+    """The five chains lubricating and touching each other (implicit contacts of 0.4 mm
+    thick segments: 18 pairs within three thicknesses, 3 touching; the last velocities
+    random): the coupled GMRES with
+    C = D - D (D + K + L)^-1 D matrix-free equals the direct solve with the dense C built
+    here from the definitions of D, K and L (1e-7); the power the fluid gives the bundles
+    equals their drag dissipation plus truss and contact dissipation v (K + L) v minus the
+    work v . F of the penalty forces (1e-9); the contacts raise the bundles' force."""
+    from smcsim.bundles.contacts import ContactLaw, contact_couplings
+
+    _layout, basis, system, plain = coupled_problem(rest_length=0.8e-3)
+    chain = plain.chains
+    offsets, nodes = chain.offsets, chain.nodes
+    starts = np.concatenate([np.arange(a, b - 1) for a, b in itertools.pairwise(offsets)])
+    owner = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets) - 1)
+    i, j = np.triu_indices(len(starts), k=1)
+    pairs = np.column_stack([i, j])[owner[i] != owner[j]]
+    last = 1e-4 * np.random.default_rng(4).normal(size=nodes.shape)
+    segments = len(starts)
+    coupling = contact_couplings(
+        nodes, last, starts, owner, np.full(segments, 0.6e-3), np.full(segments, 0.4e-3),
+        np.full(segments, ETA), pairs, ContactLaw(interaction_range=3.0), chain.dt,
+    )  # fmt: skip
+    assert coupling.pair_count > coupling.touching_pairs >= 3
+    operator = TwoWayOperator(basis, replace(chain, contacts=coupling))
+    coupled = replace(system, f=system.f + operator.force())
+    u, p, _, _ = solve(coupled, extra=operator, rtol=1e-11, maxiter=800)
+    n = basis.size
+    D = np.zeros((3 * n, 3 * n))
+    for a in range(n):
+        D[3 * a : 3 * a + 3, 3 * a : 3 * a + 3] = chain.drag[a]
+    A_b = dense_stiffness(chain) + dense_pair_operator(coupling, n)
+    C = D - D @ np.linalg.solve(A_b, D)
+    S = basis.matrix.toarray()
+    # the reference right-hand side: the drag of the chains pushed by the penalty forces
+    # alone at u = 0 (the walls' s0 included), from the dense system
+    x0 = basis.offset.ravel()
+    v0 = np.linalg.solve(A_b, D @ x0 + coupling.forces.ravel())
+    F0 = (D @ (x0 - v0)).reshape(n, 3)
+    dense = replace(system, f=system.f + basis.spread(F0), A=system.A + S.T @ C @ S)
+    u_ref, p_ref, _, _ = solve(dense, method="direct")
+    assert np.abs(u - u_ref).max() < 1e-7 * np.abs(u_ref).max()
+    assert np.abs(p - p_ref).max() < 1e-7 * np.abs(p_ref).max()
+    x = basis.sample(u)
+    v, F = operator.chains.drag_forces(x, np.zeros((n, 3)))
+    relative = x - v
+    dissipation = (relative * chain.dragged(relative)).sum()
+    truss_contacts = v.ravel() @ (A_b - D) @ v.ravel()
+    power = (x * F).sum()
+    assert power == pytest.approx(dissipation + truss_contacts - (v * coupling.forces).sum(),
+                                  rel=1e-9)  # fmt: skip
+    u_plain, _, _, _ = solve(replace(system, f=system.f + plain.force()), extra=plain,
+                             method="direct")  # fmt: skip
+    assert np.abs(basis.upper_mold_force(F)) > 0.0
+    assert (x * F).sum() > (basis.sample(u_plain) * plain.drag(u_plain)[1]).sum()

@@ -44,10 +44,11 @@ from numpy.typing import NDArray
 
 from smcsim._parallel import batch_threads
 from smcsim.analysis.mapping import map_to_grid
-from smcsim.bundles.chains import ChainFactors, solve_chains
+from smcsim.bundles.contacts import ContactCoupling
 from smcsim.bundles.data import Bundles
 from smcsim.bundles.drag import ResistanceLaw, node_drag_matrices, resistance_law
 from smcsim.bundles.flows import Flow
+from smcsim.bundles.system import BundleSystem, WallCoupling
 from smcsim.core import validate
 from smcsim.flow.layout import Layout
 from smcsim.flow.stokes import fiber_viscosity_matrix
@@ -316,6 +317,13 @@ class ChainResponse:
     axial_stiffness: NDArray[np.float64]
     dt: float
     viscosity: NDArray[np.float64] | None = None
+    contacts: ContactCoupling | None = None
+    """The step's implicit contacts (:func:`smcsim.bundles.contacts.contact_couplings`):
+    they add ``L`` to the chains' matrix and their normal forces to the node forces."""
+    walls: WallCoupling | None = None
+    """The step's wall penalty (:class:`smcsim.bundles.system.WallCoupling`): ``K dt`` on
+    the z diagonal of the touching nodes and its explicit part in the node forces; its
+    reaction on the upper mold is part of :meth:`TwoWayOperator.mold_force`."""
 
     @classmethod
     def from_bundles(
@@ -326,12 +334,16 @@ class ChainResponse:
         dt: float,
         law: str | ResistanceLaw = "tirado",
         bundle_length: NDArray[np.float64] | None = None,
+        contacts: ContactCoupling | None = None,
+        walls: WallCoupling | None = None,
     ) -> ChainResponse:
         """The response of ``bundles`` at ``nodes`` (N, 3) m in paste of ``viscosity``
         (N,) Pa s at the nodes over a step ``dt`` s: the node drag of
         :func:`smcsim.bundles.drag.node_drag_matrices` with the resistance ``law`` (the
         bundles' equivalent radius; ``bundle_length`` (S,) m: each segment's share of its
-        bundle's resistance) and ``K`` of their ``E A``, as the bundle stepper."""
+        bundle's resistance) and ``K`` of their ``E A``, as the bundle stepper;
+        ``contacts`` the step's implicit contacts and ``walls`` its wall penalty (None:
+        none)."""
         law = resistance_law(law) if isinstance(law, str) else law
         vectors = bundles.segment_vectors(nodes)
         lengths = np.linalg.norm(vectors, axis=1)
@@ -342,23 +354,21 @@ class ChainResponse:
         )  # fmt: skip
         return cls(bundles.offsets, np.asarray(nodes, dtype=float), drag, bundles.rest_length,
                    bundles.youngs_modulus * bundles.area, float(dt),
-                   np.asarray(viscosity, dtype=float))  # fmt: skip
+                   np.asarray(viscosity, dtype=float), contacts, walls)  # fmt: skip
 
     @cached_property
-    def factors(self) -> ChainFactors:
-        """The elimination of ``D + K``, done once for all products."""
-        return ChainFactors(self.offsets, self.nodes, self.drag, self.rest_length,
-                            self.axial_stiffness, self.dt)  # fmt: skip
+    def system(self) -> BundleSystem:
+        """The bundles' system ``D + W + K + L`` with the walls and contacts, factorised
+        once (:mod:`smcsim.bundles.system`)."""
+        return BundleSystem(self.offsets, self.nodes, self.drag, self.rest_length,
+                            self.axial_stiffness, self.dt, self.contacts,
+                            walls=self.walls)  # fmt: skip
 
     def velocities(self, rhs: NDArray[np.float64], tension: bool = True) -> NDArray[np.float64]:
-        """``(D + K)^-1 (rhs + T)`` (N, 3) m/s (``T`` only with ``tension``; without, the
-        stored elimination, the same numbers as :func:`solve_chains`)."""
-        if not tension:
-            return self.factors.solve(rhs)
-        return solve_chains(
-            self.offsets, self.nodes, self.drag, rhs, self.rest_length, self.axial_stiffness,
-            self.dt, tension=tension,
-        )  # fmt: skip
+        """``(D + W + K + L)^-1 (rhs + T)`` (N, 3) m/s (``T`` only with ``tension``; without
+        contacts and walls the chains' elimination, stored once for all products, the
+        same numbers as :func:`solve_chains`)."""
+        return self.system.velocities(rhs, tension)
 
     def dragged(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """``D x`` (N, 3) N for node vectors ``x`` (N, 3) m/s."""
@@ -367,8 +377,9 @@ class ChainResponse:
             return _block_products(np.ascontiguousarray(self.drag), x)
 
     def apply(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``C x = D x - D (D + K)^-1 D x`` (N, 3) N: the drag on the bundles when the fluid
-        moves at ``x`` (N, 3) m/s at the nodes and the chains answer without other forces."""
+        """``C x = D x - D (D + K + L)^-1 D x`` (N, 3) N: the drag on the bundles when the
+        fluid moves at ``x`` (N, 3) m/s at the nodes and the chains answer without other
+        forces."""
         dx = self.dragged(x)
         return dx - self.dragged(self.velocities(dx, tension=False))
 
@@ -377,7 +388,12 @@ class ChainResponse:
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Node velocities ``v`` (N, 3) m/s and drag ``F = D (u - v)`` (N, 3) N on the
         bundles for the fluid velocity ``fluid`` (N, 3) m/s at the nodes and the other node
-        forces ``forces`` (N, 3) N (contacts, walls), truss forces included."""
+        forces ``forces`` (N, 3) N (walls), truss forces and the contacts' normal forces
+        included."""
+        if self.contacts is not None:
+            forces = forces + self.contacts.forces
+        if self.walls is not None:
+            forces = forces + self.walls.forces
         v = self.velocities(self.dragged(fluid) + forces)
         return v, self.dragged(fluid - v)
 
@@ -404,10 +420,15 @@ class TwoWayOperator:
     def mold_force(self, u: NDArray[np.float64]) -> float:
         """The bundles' share (N) of the force on the upper mold for ``u`` (n_u,) m/s: what
         their reaction passes to it through the cells under it
-        (:meth:`CellBasis.upper_mold_force`); with the paste's
+        (:meth:`CellBasis.upper_mold_force`) plus the nodes' push on it (wall penalty);
+        with the paste's
         (:meth:`smcsim.flow.stokes.StokesSystem.upper_mold_force`) the press power equals
         the dissipation of paste and bundles."""
-        return self.basis.upper_mold_force(self.drag(u)[1])
+        velocities, drag = self.drag(u)
+        force = self.basis.upper_mold_force(drag)
+        if self.chains.walls is not None:
+            force += self.chains.walls.upper_reaction(velocities)
+        return force
 
     def force(self, forces: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """``-S^T F(u = 0)`` (n_u,) N: the reaction on the fluid of the drag on the

@@ -19,9 +19,13 @@ Two-way (``[bundles] coupling = "two_way"``), step 1 is the implicit coupled sol
 hook; the force on the upper mold includes the bundles' share), solved again at the
 bundles' step ``min(max_step, courant x thickness / fastest node)`` where that is shorter
 than the flow's; step 3 is one bundle step with the velocities that solve eliminated
-(:class:`~smcsim.coupling.two_way.CoupledSample`). Contacts and bending are not in the
-coupled solve yet and are refused; nodes at a mold are still projected back (their
-reaction is not in the mold force yet).
+(:class:`~smcsim.coupling.two_way.CoupledSample`). Contacts enter the coupled solve
+implicitly (:func:`~smcsim.bundles.contacts.contact_couplings`: the chains' matrix
+becomes ``D + K + L``, factorised once per solve and applied in every Krylov product,
+:mod:`smcsim.bundles.system`), and so do the molds: nodes touching one get the implicit
+wall penalty of :class:`~smcsim.bundles.system.WallCoupling` (no projection), whose push
+on the upper mold is part of the press force; the explicit contact scheme and bending
+are refused.
 
 The bundles come from the flow case's own ``[bundles]`` table
 (:class:`~smcsim.io.schema.bundles.CoupledBundlesConfig`; ``smcsim run`` runs such a case
@@ -38,13 +42,16 @@ flow's columns, then the bundles' after their ``time_s``, with ``dt_s`` and ``st
 renamed ``bundle_dt_s`` (the last sub-step) and ``bundle_steps``, and two-way
 :data:`TWO_WAY_COLUMNS`), ``fields.pvd`` + VTU and
 ``bundles.pvd`` + VTP at the flow case's output times (the same index), ``mapped.pvd``
-with ``[mapping] spacing``, the plots of both, ``summary.json`` (the flow's numbers and
-the bundles' under ``bundles``) and HDF5 checkpoints of both states (``restart=True``).
+with ``[mapping] spacing``, the plots of both, ``summary.json`` (the flow's numbers, the
+bundles' under ``bundles``, and under ``timing`` this process's wall time in the flow's
+solves, ``solve_s``, and in the bundles' steps, ``bundles_s``) and HDF5 checkpoints of
+both states (``restart=True``).
 """
 
 from __future__ import annotations
 
 import math
+import time as clock
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -83,10 +90,17 @@ BUNDLE_RUN_KEYS = (
 """The keys of the bundle case's ``[run]`` table a coupled run uses (the rest are the flow
 case's)."""
 RENAMED = {"dt_s": "bundle_dt_s", "steps": "bundle_steps"}
-TWO_WAY_COLUMNS = ("bundle_power_W", "bundle_mold_force_N")
+TWO_WAY_COLUMNS = (
+    "bundle_power_W", "bundle_mold_force_N", "bundle_wall_force_N", "contact_power_W",
+    "contact_cg_iterations",
+)  # fmt: skip
 """History columns a two-way run adds: the power the fluid gives the bundles (drag times
-the fluid velocity at the nodes: their drag dissipation and truss power) and the bundles'
-share of the force on the upper mold (in ``force_N``)."""
+the fluid velocity at the nodes: their drag dissipation, contact dissipation, truss and
+wall power), the bundles' share of the force on the upper mold (in ``force_N``: what
+their reaction passes through the cells under it plus their nodes' push on it), that
+push alone (the wall penalty), the part of the power the implicit contacts dissipate
+(``v . L v``) and the conjugate-gradient iterations of the contact system in the last
+Picard iteration's coupled solve (all its Krylov products; 0 for the direct solver)."""
 BUNDLE_PREFIX = "bundles_"
 """Checkpoint names of the bundle state (the flow's keep their own names)."""
 
@@ -156,6 +170,9 @@ class FlowBundlesModel:
             self.columns += TWO_WAY_COLUMNS
         self.stepper = bundles.model.stepper
         self.run = bundles.case.run
+        self.timing = {"solve_s": 0.0, "bundles_s": 0.0}
+        """Wall time of this process in the flow's solves (two-way: with the bundles and
+        their contacts in them) and in the bundles' steps, s (``summary.json``)."""
 
     def _split(self, rows: list[list[float]]) -> tuple[list, list]:
         """The flow's rows and the bundles' rows (``time_s`` first) of the history."""
@@ -176,6 +193,13 @@ class FlowBundlesModel:
         """The flow's solve at the state (None once the press stops) and its LiveFlow;
         two-way, the coupled solve with the bundles at their nodes, solved again at the
         bundles' stable step where the step was longer (module docstring)."""
+        start = clock.perf_counter()
+        try:
+            return self._prepare(state, cap)
+        finally:
+            self.timing["solve_s"] += clock.perf_counter() - start
+
+    def _prepare(self, state: FlowBundlesState, cap: float) -> _CoupledStep | None:
         if self.two_way:
             return self._prepare_two_way(state, cap)
         record = self.flow.prepare(state.flow, cap)
@@ -188,25 +212,32 @@ class FlowBundlesModel:
         )  # fmt: skip
         return _CoupledStep(record, live)
 
-    def _operator(self, nodes, layout, eta, speed, dt) -> TwoWayOperator:
-        """The bundles at ``nodes`` in the momentum solve on ``layout`` (the solver's
-        coupling hook): their basis on its fluid cells and their chains' response over
-        ``dt`` s in the paste of viscosity ``eta`` (nx, ny, nz) Pa s."""
-        stepper = self.stepper
+    def _operator(self, state: FlowBundlesState, layout, eta, speed, dt) -> TwoWayOperator:
+        """The bundles of ``state`` in the momentum solve on ``layout`` (the solver's
+        coupling hook): their basis on its fluid cells and their response over ``dt`` s in
+        the paste of viscosity ``eta`` (nx, ny, nz) Pa s, with the implicit contacts of
+        their positions and last velocities and the wall penalty of the molds at the
+        step's end (the upper one closing at ``speed`` m/s)."""
+        stepper, bundles, flow = self.stepper, state.bundles.bundles, state.flow.flow
+        nodes = bundles.nodes
         basis = CellBasis.build(
             layout, self.flow.model.grid.origin, nodes, stepper.kernel_length, speed
         )
         viscosity = basis.node_viscosity(np.asarray(eta)[layout.fluid])
+        contacts = stepper.contact_coupling(nodes, bundles.velocities, viscosity, dt)
+        molds = MoldWalls(stepper.flow, self.flow.model.mold,
+                          LinearStroke(flow.time, flow.stroke, speed))  # fmt: skip
+        walls = stepper.wall_coupling(nodes, flow.time, dt, molds)
         chains = ChainResponse.from_bundles(
-            stepper.bundles, nodes, viscosity, dt, stepper.law, stepper.drag_length
-        )
+            stepper.bundles, nodes, viscosity, dt, stepper.law, stepper.drag_length, contacts,
+            walls,
+        )  # fmt: skip
         return TwoWayOperator(basis, chains)
 
     def _prepare_two_way(self, state: FlowBundlesState, cap: float) -> _CoupledStep | None:
         solver = self.flow.model.solver
-        nodes = state.bundles.bundles.nodes
         solver.coupling = lambda layout, eta, speed, dt: self._operator(
-            nodes, layout, eta, speed, dt
+            state, layout, eta, speed, dt
         )
         try:
             record = self.flow.prepare(state.flow, cap)
@@ -235,9 +266,14 @@ class FlowBundlesModel:
         if self.two_way:
             solution = record.flow.solution
             operator = solution.extra
-            _, drag = operator.drag(solution.u)
+            contacts = operator.chains.contacts
+            iterations = 0 if contacts is None else sum(operator.chains.system.iterations)
+            velocities, drag = operator.drag(solution.u)
             power = float(np.sum(operator.basis.sample(solution.u) * drag))
-            row += [power, operator.basis.upper_mold_force(drag)]
+            contact_power = 0.0 if contacts is None else contacts.dissipation(velocities)
+            walls = operator.chains.walls
+            wall = 0.0 if walls is None else walls.upper_reaction(velocities)
+            row += [power, operator.mold_force(solution.u), wall, contact_power, iterations]
         return row
 
     def finished(self, state: FlowBundlesState, record: _CoupledStep) -> bool:
@@ -255,6 +291,13 @@ class FlowBundlesModel:
         step starts from the end of the last sub-step, a state not sampled before, so the
         new flow is sampled afresh."""
         flow = self.flow.advance(state.flow, record.flow)
+        start = clock.perf_counter()
+        try:
+            return self._advance_bundles(state, record, flow)
+        finally:
+            self.timing["bundles_s"] += clock.perf_counter() - start
+
+    def _advance_bundles(self, state: FlowBundlesState, record: _CoupledStep, flow):
         end = self.flow.time(flow)
         self.stepper.flow = record.live
         bundles = state.bundles
@@ -303,7 +346,8 @@ class FlowBundlesModel:
     def summary(self, state: FlowBundlesState, rows: list[list[float]]) -> dict:
         flow_rows, bundle_rows = self._split(rows)
         return {**self.flow.summary(state.flow, flow_rows),
-                "bundles": self.bundles.summary(state.bundles, bundle_rows)}  # fmt: skip
+                "bundles": self.bundles.summary(state.bundles, bundle_rows),
+                "timing": dict(self.timing)}  # fmt: skip
 
     def finish(self, state: FlowBundlesState, rows: list[list[float]], out: Path) -> None:
         flow_rows, bundle_rows = self._split(rows)
@@ -317,13 +361,18 @@ def build_flow_bundles_model(
     """The coupled model of a flow case and a bundle case (module docstring), ``two_way``
     or one way. Raises :class:`FlowBundlesRunError` for ``[macro] enabled``, for bundles
     with a node that has no fluid cell of the initial state within one segment length, and,
-    two-way, for contacts or bending (not in the coupled solve yet)."""
+    two-way, for the explicit contact scheme or bending (not in the coupled solve)."""
     if two_way:
-        if bundle_case.interaction.enabled:
+        interaction = bundle_case.interaction
+        if interaction.enabled and interaction.scheme == "explicit":
             raise FlowBundlesRunError(
-                "bundles.interaction.enabled = true: contacts are not part of the two-way "
-                'coupled solve yet (expected enabled = false, or coupling = "one_way")'
+                'bundles.interaction.scheme = "explicit": the two-way coupled solve takes '
+                'the contacts implicitly (expected scheme = "implicit" or none, or '
+                'coupling = "one_way")'
             )
+        bundle_case = bundle_case.model_copy(
+            update={"interaction": interaction.model_copy(update={"scheme": "implicit"})}
+        )
         if bundle_case.run.bending:
             raise FlowBundlesRunError(
                 "bundles.run.bending = true: bending is not part of the two-way coupled "
@@ -336,6 +385,8 @@ def build_flow_bundles_model(
         )
     flow_model = build_flow_model(flow_case)
     bundle_model = build_bundle_model(bundle_case.model_copy(update={"flow": BundleFlowConfig()}))
+    if two_way:  # the walls' reaction belongs in the mold force: penalty, not projection
+        bundle_model.stepper.wall_contact = "penalty"
     resting = _resting_flow(flow_model)
     bundle_model.flow = bundle_model.stepper.flow = resting
     bundles = bundle_model.bundles
