@@ -49,6 +49,7 @@ __all__ = [
     "RESISTANCE_LAWS",
     "ResistanceLaw",
     "drag_coefficients",
+    "drag_products",
     "grid_sample",
     "grid_spread",
     "node_drag_matrices",
@@ -409,3 +410,24 @@ def grid_spread(
     out = np.zeros((*active.shape, 3))
     _grid_spread(points, radius, origin, spacing, active, forces, weight_sum, out)
     return out
+
+
+@numba.njit(parallel=True, cache=True)
+def _block_products(blocks, x):
+    """``blocks[n] @ x[n]`` (N, 3) for (N, 3, 3) ``blocks`` and (N, 3) ``x``."""
+    out = np.empty_like(x)
+    for n in numba.prange(x.shape[0]):
+        for a in range(3):
+            out[n, a] = (
+                blocks[n, a, 0] * x[n, 0] + blocks[n, a, 1] * x[n, 1] + blocks[n, a, 2] * x[n, 2]
+            )
+    return out
+
+
+def drag_products(drag: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``D_n x_n`` (N, 3) N for node drag matrices ``drag`` (N, 3, 3) N s/m and node
+    velocities ``x`` (N, 3) m/s: one kernel (a fixed summation order), so that the bundle
+    stepper and the two-way coupled solve form the same products bit for bit."""
+    x = np.ascontiguousarray(x, dtype=float)
+    with batch_threads(len(x)):
+        return _block_products(np.ascontiguousarray(drag, dtype=float), x)

@@ -37,6 +37,7 @@ from smcsim.bundles.contacts import ContactCoupling, ContactLaw, contact_couplin
 from smcsim.bundles.data import Bundles
 from smcsim.bundles.drag import (
     ResistanceLaw,
+    drag_products,
     node_drag_matrices,
     perpendicular_resistance,
     resistance_law,
@@ -317,6 +318,7 @@ class BundleStepper:
         nodes = state.nodes
         velocity, viscosity, drag, resistance, uncovered = self.node_forces(state)
         rhs = np.einsum("nij,nj->ni", drag, velocity)
+        bending = None
         if self.bending_stiffness is not None:
             bending, _ = bending_forces(
                 self.bundles.offsets, nodes, self.bending_stiffness, self.bundles.rest_length
@@ -326,9 +328,12 @@ class BundleStepper:
         per_segment = None
         power = 0.0
         coupling = None
+        # the implicit terms' explicit forces are summed first, as the two-way coupled
+        # solve sums them (ChainResponse.drag_forces): the same bits
+        implicit = np.zeros_like(rhs)
         if self.neighbours is not None and self.contact_scheme == "implicit":
             coupling = self.contact_coupling(nodes, state.velocities, viscosity, dt)
-            rhs += coupling.forces
+            implicit += coupling.forces
             pairs, touching = coupling.pair_count, coupling.touching_pairs
             per_segment = coupling.contacts_per_segment
         elif self.neighbours is not None:
@@ -356,10 +361,12 @@ class BundleStepper:
         walls = self.wall_coupling(nodes, state.time, dt)
         upper_force = lower_force = 0.0
         if walls is not None:
-            rhs += walls.forces
+            implicit += walls.forces
         if coupling is not None or walls is not None:
             system = self.system(nodes, drag, dt, coupling, walls)
-            velocities = system.velocities(rhs)
+            if bending is not None:
+                implicit += bending
+            velocities = system.velocities(drag_products(drag, velocity) + implicit)
             iterations = system.iterations[-1] if system.iterations else 0
             power = 0.0 if coupling is None else coupling.dissipation(velocities)
             if walls is not None:

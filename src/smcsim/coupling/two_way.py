@@ -46,7 +46,7 @@ from smcsim._parallel import batch_threads
 from smcsim.analysis.mapping import map_to_grid
 from smcsim.bundles.contacts import ContactCoupling
 from smcsim.bundles.data import Bundles
-from smcsim.bundles.drag import ResistanceLaw, node_drag_matrices, resistance_law
+from smcsim.bundles.drag import ResistanceLaw, drag_products, node_drag_matrices, resistance_law
 from smcsim.bundles.flows import Flow
 from smcsim.bundles.system import BundleSystem, WallCoupling
 from smcsim.core import validate
@@ -290,18 +290,6 @@ class CellBasis:
         return float(-(self.wall * self.cell_forces(forces).ravel()).sum())
 
 
-@numba.njit(parallel=True, cache=True)
-def _block_products(blocks, x):
-    """``blocks[n] @ x[n]`` (N, 3) for (N, 3, 3) ``blocks`` and (N, 3) ``x``."""
-    out = np.empty_like(x)
-    for n in numba.prange(x.shape[0]):
-        for a in range(3):
-            out[n, a] = (
-                blocks[n, a, 0] * x[n, 0] + blocks[n, a, 1] * x[n, 1] + blocks[n, a, 2] * x[n, 2]
-            )
-    return out
-
-
 @dataclass(frozen=True)
 class ChainResponse:
     """The bundles' linear response in one step (module docstring): chains ``offsets``
@@ -372,9 +360,7 @@ class ChainResponse:
 
     def dragged(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """``D x`` (N, 3) N for node vectors ``x`` (N, 3) m/s."""
-        x = np.ascontiguousarray(x, dtype=float)
-        with batch_threads(len(x)):
-            return _block_products(np.ascontiguousarray(self.drag), x)
+        return drag_products(self.drag, x)
 
     def apply(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """``C x = D x - D (D + K + L)^-1 D x`` (N, 3) N: the drag on the bundles when the

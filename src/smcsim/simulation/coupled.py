@@ -302,7 +302,10 @@ class FlowBundlesModel:
         self.stepper.flow = record.live
         bundles = state.bundles
         if self.two_way:  # one step: the velocities the coupled solve eliminated
-            bundles = self.bundles.advance(bundles, end - bundles.bundles.time)
+            step = end - bundles.bundles.time
+            if abs(step - record.flow.dt) <= 1e-9 * record.flow.dt:
+                step = record.flow.dt  # the solve's own dt, not its rounded difference
+            bundles = self.bundles.advance(bundles, step)
             bundles = replace(bundles, bundles=replace(bundles.bundles, time=end))
             return FlowBundlesState(flow, bundles)
         while True:
